@@ -1,0 +1,62 @@
+// Error types of MeshPipe. Each maps onto one Python exception in the bindings:
+// FormatError -> ValueError, IoError -> OSError, BudgetError -> MemoryError,
+// Cancelled -> KeyboardInterrupt, TopologyError -> ValueError.
+#pragma once
+
+#include <cstdint>
+#include <stdexcept>
+#include <string>
+
+namespace meshpipe {
+
+/// Base of every MeshPipe error.
+class Error : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Malformed input: the message names the file and the line or byte offset.
+class FormatError : public Error {
+ public:
+  /// @param file   the file being read
+  /// @param where  "line N" or "byte N" (may be empty)
+  /// @param what   what is wrong, in words a user understands
+  FormatError(const std::string& file, const std::string& where, const std::string& what)
+      : Error(file + (where.empty() ? "" : ":" + where) + ": " + what),
+        file_(file),
+        where_(where) {}
+  const std::string& file() const { return file_; }
+  const std::string& where() const { return where_; }
+
+ private:
+  std::string file_, where_;
+};
+
+/// A file could not be opened, read or written (the operating system said no).
+class IoError : public Error {
+ public:
+  using Error::Error;
+};
+
+/// An operation was given arguments or a mesh it cannot work on (bad handle, wrong size...).
+class InvalidArgument : public Error {
+ public:
+  using Error::Error;
+};
+
+/// The memory budget cannot be met.
+class BudgetError : public Error {
+ public:
+  using Error::Error;
+};
+
+/// A long operation was cancelled by its progress callback.
+class Cancelled : public Error {
+ public:
+  Cancelled() : Error("operation cancelled") {}
+};
+
+inline std::string line_at(uint64_t line) { return "line " + std::to_string(line); }
+inline std::string byte_at(uint64_t offset) { return "byte " + std::to_string(offset); }
+
+}  // namespace meshpipe

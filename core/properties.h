@@ -1,0 +1,201 @@
+// Named, typed per-element property arrays (PMP style), with shared ownership so that a
+// Python object holding a property never dangles.
+#pragma once
+
+#include <algorithm>
+#include <memory>
+#include <string>
+#include <typeinfo>
+#include <vector>
+
+#include "core/error.h"
+#include "core/handles.h"
+#include "core/types.h"
+
+namespace meshpipe {
+
+/// The value types a user-visible property may have (the paper's int, float, Vec2, Vec3, Vec4,
+/// plus double so that float64 file columns survive). Other C++ types are allowed for
+/// internal properties and report `Other`.
+enum class PropertyType : uint8_t { Int, Float, Double, Vec2, Vec3, Vec4, Other };
+
+template <class T>
+constexpr PropertyType property_type_of() {
+  if constexpr (std::is_same_v<T, int32_t>) return PropertyType::Int;
+  else if constexpr (std::is_same_v<T, float>) return PropertyType::Float;
+  else if constexpr (std::is_same_v<T, double>) return PropertyType::Double;
+  else if constexpr (std::is_same_v<T, Vec2>) return PropertyType::Vec2;
+  else if constexpr (std::is_same_v<T, Vec3>) return PropertyType::Vec3;
+  else if constexpr (std::is_same_v<T, Vec4>) return PropertyType::Vec4;
+  else return PropertyType::Other;
+}
+
+/// Name of a property type ("int", "float", "double", "vec2", "vec3", "vec4", "other").
+const char* property_type_name(PropertyType t);
+
+/// Type-erased property array.
+class BasePropertyArray {
+ public:
+  explicit BasePropertyArray(std::string name) : name_(std::move(name)) {}
+  virtual ~BasePropertyArray() = default;
+  virtual void reserve(size_t n) = 0;
+  virtual void resize(size_t n) = 0;
+  virtual void push_back() = 0;
+  virtual void swap(size_t i0, size_t i1) = 0;
+  /// Copy element `from` of `src` (same type) into element `to` of this array.
+  virtual void copy_from(const BasePropertyArray& src, size_t from, size_t to) = 0;
+  virtual std::shared_ptr<BasePropertyArray> clone() const = 0;
+  virtual std::shared_ptr<BasePropertyArray> empty_clone() const = 0;
+  virtual size_t size() const = 0;
+  virtual PropertyType type() const = 0;
+  virtual const std::type_info& type_info() const = 0;
+  const std::string& name() const { return name_; }
+
+ private:
+  std::string name_;
+};
+
+template <class T>
+class PropertyArray : public BasePropertyArray {
+ public:
+  PropertyArray(std::string name, T default_value)
+      : BasePropertyArray(std::move(name)), default_(std::move(default_value)) {}
+  void reserve(size_t n) override { data_.reserve(n); }
+  void resize(size_t n) override { data_.resize(n, default_); }
+  void push_back() override { data_.push_back(default_); }
+  void swap(size_t i0, size_t i1) override { std::swap(data_[i0], data_[i1]); }
+  void copy_from(const BasePropertyArray& src, size_t from, size_t to) override {
+    data_[to] = static_cast<const PropertyArray<T>&>(src).data_[from];
+  }
+  std::shared_ptr<BasePropertyArray> clone() const override {
+    return std::make_shared<PropertyArray<T>>(*this);
+  }
+  std::shared_ptr<BasePropertyArray> empty_clone() const override {
+    return std::make_shared<PropertyArray<T>>(name(), default_);
+  }
+  size_t size() const override { return data_.size(); }
+  PropertyType type() const override { return property_type_of<T>(); }
+  const std::type_info& type_info() const override { return typeid(T); }
+
+  std::vector<T>& vector() { return data_; }
+  const std::vector<T>& vector() const { return data_; }
+  const T& default_value() const { return default_; }
+
+ private:
+  std::vector<T> data_;
+  T default_;
+};
+
+/// A typed handle on one property array; index it with an element handle of kind `H`.
+template <class H, class T>
+class Property {
+ public:
+  Property() = default;
+  explicit Property(std::shared_ptr<PropertyArray<T>> a) : array_(std::move(a)) {}
+  explicit operator bool() const { return array_ != nullptr; }
+  T& operator[](H h) { return array_->vector()[h.idx()]; }
+  const T& operator[](H h) const { return array_->vector()[h.idx()]; }
+  /// Raw access by local index.
+  T& operator[](size_t i) { return array_->vector()[i]; }
+  const T& operator[](size_t i) const { return array_->vector()[i]; }
+  /// Checked access: throws InvalidArgument for a handle out of range.
+  T& at(H h) {
+    if (!h.is_valid() || h.idx() >= array_->size())
+      throw InvalidArgument("property '" + name() + "': element index out of range");
+    return array_->vector()[h.idx()];
+  }
+  std::vector<T>& vector() { return array_->vector(); }
+  const std::vector<T>& vector() const { return array_->vector(); }
+  T* data() { return array_->vector().data(); }
+  const std::string& name() const { return array_->name(); }
+  const std::shared_ptr<PropertyArray<T>>& array() const { return array_; }
+
+ private:
+  std::shared_ptr<PropertyArray<T>> array_;
+};
+
+/// The properties of one element kind: arrays of equal length, kept in step.
+class PropertyContainer {
+ public:
+  PropertyContainer() = default;
+  PropertyContainer(const PropertyContainer& o) { *this = o; }
+  PropertyContainer& operator=(const PropertyContainer& o) {
+    if (this != &o) {
+      arrays_.clear();
+      for (auto& a : o.arrays_) arrays_.push_back(a->clone());
+      size_ = o.size_;
+    }
+    return *this;
+  }
+  PropertyContainer(PropertyContainer&&) = default;
+  PropertyContainer& operator=(PropertyContainer&&) = default;
+
+  /// Add a property; throws InvalidArgument if the name is taken.
+  template <class T>
+  std::shared_ptr<PropertyArray<T>> add(const std::string& name, const T& def = T()) {
+    if (find(name)) throw InvalidArgument("property '" + name + "' already exists");
+    auto a = std::make_shared<PropertyArray<T>>(name, def);
+    a->resize(size_);
+    arrays_.push_back(a);
+    return a;
+  }
+  /// The property of that name and type, or null.
+  template <class T>
+  std::shared_ptr<PropertyArray<T>> get(const std::string& name) const {
+    auto a = find(name);
+    if (!a || a->type_info() != typeid(T)) return nullptr;
+    return std::static_pointer_cast<PropertyArray<T>>(a);
+  }
+  /// Get or add.
+  template <class T>
+  std::shared_ptr<PropertyArray<T>> get_or_add(const std::string& name, const T& def = T()) {
+    auto a = find(name);
+    if (a && a->type_info() != typeid(T))
+      throw InvalidArgument("property '" + name + "' exists with type " +
+                            property_type_name(a->type()));
+    return a ? std::static_pointer_cast<PropertyArray<T>>(a) : add<T>(name, def);
+  }
+  std::shared_ptr<BasePropertyArray> find(const std::string& name) const {
+    for (auto& a : arrays_)
+      if (a->name() == name) return a;
+    return nullptr;
+  }
+  bool remove(const std::string& name) {
+    auto it = std::find_if(arrays_.begin(), arrays_.end(),
+                           [&](auto& a) { return a->name() == name; });
+    if (it == arrays_.end()) return false;
+    arrays_.erase(it);
+    return true;
+  }
+  std::vector<std::string> names() const {
+    std::vector<std::string> n;
+    for (auto& a : arrays_) n.push_back(a->name());
+    return n;
+  }
+  const std::vector<std::shared_ptr<BasePropertyArray>>& arrays() const { return arrays_; }
+  size_t size() const { return size_; }
+  void reserve(size_t n) {
+    for (auto& a : arrays_) a->reserve(n);
+  }
+  void resize(size_t n) {
+    for (auto& a : arrays_) a->resize(n);
+    size_ = n;
+  }
+  void push_back() {
+    for (auto& a : arrays_) a->push_back();
+    ++size_;
+  }
+  void swap(size_t i0, size_t i1) {
+    for (auto& a : arrays_) a->swap(i0, i1);
+  }
+  void clear() {
+    arrays_.clear();
+    size_ = 0;
+  }
+
+ private:
+  std::vector<std::shared_ptr<BasePropertyArray>> arrays_;
+  size_t size_ = 0;
+};
+
+}  // namespace meshpipe
