@@ -56,7 +56,11 @@ class Cancelled : public Error {
   Cancelled() : Error("operation cancelled") {}
 };
 
-inline std::string line_at(uint64_t line) { return "line " + std::to_string(line); }
-inline std::string byte_at(uint64_t offset) { return "byte " + std::to_string(offset); }
+inline std::string line_at(uint64_t line) {
+  return "line " + std::to_string(line);
+}
+inline std::string byte_at(uint64_t offset) {
+  return "byte " + std::to_string(offset);
+}
 
 }  // namespace meshpipe

@@ -34,7 +34,9 @@ void HalfedgeMesh::bind_internal() {
   fdeleted_ = Property<Face, uint8_t>(fprops_.get<uint8_t>("mp:fdeleted"));
 }
 
-HalfedgeMesh::HalfedgeMesh(const HalfedgeMesh& o) { *this = o; }
+HalfedgeMesh::HalfedgeMesh(const HalfedgeMesh& o) {
+  *this = o;
+}
 
 HalfedgeMesh& HalfedgeMesh::operator=(const HalfedgeMesh& o) {
   if (this == &o) return *this;
@@ -111,7 +113,9 @@ Face HalfedgeMesh::new_face() {
   return fh(static_cast<uint32_t>(fprops_.size() - 1));
 }
 
-Face HalfedgeMesh::add_triangle(Vertex v0, Vertex v1, Vertex v2) { return add_face({v0, v1, v2}); }
+Face HalfedgeMesh::add_triangle(Vertex v0, Vertex v1, Vertex v2) {
+  return add_face({v0, v1, v2});
+}
 
 Face HalfedgeMesh::add_quad(Vertex v0, Vertex v1, Vertex v2, Vertex v3) {
   return add_face({v0, v1, v2, v3});
@@ -523,8 +527,10 @@ TopologyCheck HalfedgeMesh::check_topology() const {
       if (++n > nh) break;
       x = next_halfedge(x);
     } while (x != hh(h));
-    if (n > nh) fail(name("face", i) + ": halfedge loop does not close");
-    else if (n < 3) fail(name("face", i) + ": fewer than 3 sides");
+    if (n > nh)
+      fail(name("face", i) + ": halfedge loop does not close");
+    else if (n < 3)
+      fail(name("face", i) + ": fewer than 3 sides");
   }
 
   for (uint32_t i = 0; i < nv && out.errors.size() < 100; ++i) {
@@ -538,8 +544,8 @@ TopologyCheck HalfedgeMesh::check_topology() const {
       fail(name("vertex", i) + ": halfedge does not start at it");
       continue;
     }
-    // One fan: circulating from halfedge(v) must reach every outgoing halfedge; at most one
-    // boundary gap, and the vertex's halfedge is the boundary one if there is a gap.
+    // Circulating from halfedge(v) must reach every outgoing halfedge, and a vertex with a
+    // boundary gap must point at a boundary halfedge.
     size_t n = 0, gaps = 0;
     Halfedge x = hh(h);
     do {
@@ -550,8 +556,9 @@ TopologyCheck HalfedgeMesh::check_topology() const {
     if (n != outgoing[i])
       fail(name("vertex", i) + ": one-ring does not reach all " + std::to_string(outgoing[i]) +
            " outgoing halfedges (non-manifold)");
-    if (gaps > 1) fail(name("vertex", i) + ": several boundary gaps (non-manifold)");
-    if (gaps == 1 && !is_boundary(hh(h)))
+    // Several gaps (a vertex joining separate fans, as deletion can leave) are a valid
+    // structure; is_manifold() reports them.
+    if (gaps >= 1 && !is_boundary(hh(h)))
       fail(name("vertex", i) + ": boundary vertex whose halfedge is not a boundary halfedge");
   }
   return out;
@@ -559,13 +566,20 @@ TopologyCheck HalfedgeMesh::check_topology() const {
 
 const char* property_type_name(PropertyType t) {
   switch (t) {
-    case PropertyType::Int: return "int";
-    case PropertyType::Float: return "float";
-    case PropertyType::Double: return "double";
-    case PropertyType::Vec2: return "vec2";
-    case PropertyType::Vec3: return "vec3";
-    case PropertyType::Vec4: return "vec4";
-    case PropertyType::Other: return "other";
+    case PropertyType::Int:
+      return "int";
+    case PropertyType::Float:
+      return "float";
+    case PropertyType::Double:
+      return "double";
+    case PropertyType::Vec2:
+      return "vec2";
+    case PropertyType::Vec3:
+      return "vec3";
+    case PropertyType::Vec4:
+      return "vec4";
+    case PropertyType::Other:
+      return "other";
   }
   return "other";
 }

@@ -38,9 +38,9 @@ using FaceProperty = Property<Face, T>;
 /// What building a mesh from an indexed polygon soup found and did. The counts before the
 /// split describe the input as given (the `info` report uses them).
 struct BuildReport {
-  uint64_t input_vertices = 0;        ///< vertices given
-  uint64_t referenced_vertices = 0;   ///< of those, used by at least one face
-  uint64_t input_faces = 0;           ///< faces given
+  uint64_t input_vertices = 0;             ///< vertices given
+  uint64_t referenced_vertices = 0;        ///< of those, used by at least one face
+  uint64_t input_faces = 0;                ///< faces given
   uint64_t faces_by_arity[3] = {0, 0, 0};  ///< triangles, quads, n-gons (n > 4) as given
   std::vector<std::pair<uint32_t, uint64_t>> arity_counts;  ///< (arity, count), ascending
   uint64_t edges = 0;                 ///< distinct undirected edges of the faces
@@ -100,8 +100,8 @@ class HalfedgeMesh {
   /// @param n_faces  number of faces
   /// @param face_source  if not null, receives for each built face its input face index
   /// @throws InvalidArgument if the mesh has faces already or an index is out of range
-  BuildReport build_from_polygons(const uint64_t* offsets, const uint64_t* indices,
-                                  size_t n_faces, std::vector<uint64_t>* face_source = nullptr);
+  BuildReport build_from_polygons(const uint64_t* offsets, const uint64_t* indices, size_t n_faces,
+                                  std::vector<uint64_t>* face_source = nullptr);
 
   /// Reserve room for this many elements.
   void reserve(size_t n_vertices, size_t n_edges, size_t n_faces);
@@ -196,9 +196,7 @@ class HalfedgeMesh {
   template <class H>
   class Iterator {
    public:
-    Iterator(const HalfedgeMesh* m, uint32_t i, uint32_t end) : m_(m), i_(i), end_(end) {
-      skip();
-    }
+    Iterator(const HalfedgeMesh* m, uint32_t i, uint32_t end) : m_(m), i_(i), end_(end) { skip(); }
     H operator*() const { return H(m_->chunk_id_, i_); }
     Iterator& operator++() {
       ++i_;
@@ -296,37 +294,43 @@ class HalfedgeMesh {
   TopologyCheck check_topology() const;
 
   // ---------------------------------------------------------------- properties
-#define MESHPIPE_PROPS(Kind, kind, container)                                             \
-  template <class T>                                                                      \
+#define MESHPIPE_PROPS(Kind, kind, container)                                            \
+  template <class T>                                                                     \
   Property<Kind, T> add_##kind##_property(const std::string& name, const T& def = T()) { \
     return Property<Kind, T>(container.add<T>(check_name(name), def));                   \
-  }                                                                                       \
-  template <class T>                                                                      \
+  }                                                                                      \
+  template <class T>                                                                     \
   Property<Kind, T> get_##kind##_property(const std::string& name) const {               \
     return Property<Kind, T>(container.get<T>(name));                                    \
-  }                                                                                       \
-  template <class T>                                                                      \
+  }                                                                                      \
+  template <class T>                                                                     \
   Property<Kind, T> kind##_property(const std::string& name, const T& def = T()) {       \
     return Property<Kind, T>(container.get_or_add<T>(check_name(name), def));            \
-  }                                                                                       \
-  template <class T>                                                                      \
+  }                                                                                      \
+  template <class T>                                                                     \
   bool has_##kind##_property(const std::string& name) const {                            \
     return container.get<T>(name) != nullptr;                                            \
-  }                                                                                       \
+  }                                                                                      \
   bool has_##kind##_property(const std::string& name) const {                            \
     return container.find(name) != nullptr;                                              \
-  }                                                                                       \
-  template <class T>                                                                      \
+  }                                                                                      \
+  template <class T>                                                                     \
   bool remove_##kind##_property(const Property<Kind, T>& p) {                            \
     return p && container.remove(check_name(p.name()));                                  \
-  }                                                                                       \
+  }                                                                                      \
   bool remove_##kind##_property(const std::string& name) {                               \
     return container.remove(check_name(name));                                           \
-  }                                                                                       \
-  /** User-visible property names (internal "mp:" ones hidden). */                        \
-  std::vector<std::string> kind##_properties() const { return user_names(container); }   \
-  const PropertyContainer& kind##_property_container() const { return container; }       \
-  PropertyContainer& kind##_property_container() { return container; }
+  }                                                                                      \
+  /** User-visible property names (internal "mp:" ones hidden). */                       \
+  std::vector<std::string> kind##_properties() const {                                   \
+    return user_names(container);                                                        \
+  }                                                                                      \
+  const PropertyContainer& kind##_property_container() const {                           \
+    return container;                                                                    \
+  }                                                                                      \
+  PropertyContainer& kind##_property_container() {                                       \
+    return container;                                                                    \
+  }
 
   MESHPIPE_PROPS(Vertex, vertex, vprops_)
   MESHPIPE_PROPS(Halfedge, halfedge, hprops_)
@@ -335,8 +339,12 @@ class HalfedgeMesh {
 #undef MESHPIPE_PROPS
 
   /// What the source file carried besides geometry (comments, layout of its columns...).
-  FileMetadata& metadata() { return metadata_; }
-  const FileMetadata& metadata() const { return metadata_; }
+  FileMetadata& metadata() {
+    return metadata_;
+  }
+  const FileMetadata& metadata() const {
+    return metadata_;
+  }
 
  private:
   struct VConn {
@@ -357,14 +365,28 @@ class HalfedgeMesh {
     return {Iterator<H>(this, 0, static_cast<uint32_t>(n)),
             Iterator<H>(this, static_cast<uint32_t>(n), static_cast<uint32_t>(n))};
   }
-  Vertex vh(uint32_t i) const { return Vertex(chunk_id_, i); }
-  Halfedge hh(uint32_t i) const { return Halfedge(chunk_id_, i); }
-  Face fh(uint32_t i) const { return Face(chunk_id_, i); }
+  Vertex vh(uint32_t i) const {
+    return Vertex(chunk_id_, i);
+  }
+  Halfedge hh(uint32_t i) const {
+    return Halfedge(chunk_id_, i);
+  }
+  Face fh(uint32_t i) const {
+    return Face(chunk_id_, i);
+  }
 
-  void set_halfedge(Vertex v, Halfedge h) { vconn_[v.idx()].halfedge = h.idx(); }
-  void set_halfedge(Face f, Halfedge h) { fconn_[f.idx()].halfedge = h.idx(); }
-  void set_vertex(Halfedge h, Vertex v) { hconn_[h.idx()].vertex = v.idx(); }
-  void set_face(Halfedge h, Face f) { hconn_[h.idx()].face = f.idx(); }
+  void set_halfedge(Vertex v, Halfedge h) {
+    vconn_[v.idx()].halfedge = h.idx();
+  }
+  void set_halfedge(Face f, Halfedge h) {
+    fconn_[f.idx()].halfedge = h.idx();
+  }
+  void set_vertex(Halfedge h, Vertex v) {
+    hconn_[h.idx()].vertex = v.idx();
+  }
+  void set_face(Halfedge h, Face f) {
+    hconn_[h.idx()].face = f.idx();
+  }
   void set_next_halfedge(Halfedge h, Halfedge n) {
     hconn_[h.idx()].next = n.idx();
     hconn_[n.idx()].prev = h.idx();
@@ -397,10 +419,14 @@ class HalfedgeMesh {
 
 template <class T, int Mode>
 T HalfedgeMesh::Circulator<T, Mode>::operator*() const {
-  if constexpr (Mode == 0) return m_->to_vertex(h_);
-  else if constexpr (Mode == 1 || Mode == 4) return h_;
-  else if constexpr (Mode == 2) return m_->face(h_);
-  else return m_->to_vertex(h_);
+  if constexpr (Mode == 0)
+    return m_->to_vertex(h_);
+  else if constexpr (Mode == 1 || Mode == 4)
+    return h_;
+  else if constexpr (Mode == 2)
+    return m_->face(h_);
+  else
+    return m_->to_vertex(h_);
 }
 
 }  // namespace meshpipe

@@ -28,17 +28,17 @@ class Handle {
   uint64_t id_;
 };
 
-#define MESHPIPE_HANDLE(Name)                                                          \
-  class Name : public Handle {                                                         \
-   public:                                                                             \
-    using Handle::Handle;                                                              \
-    constexpr bool operator==(const Name& o) const { return id_ == o.id_; }            \
-    constexpr bool operator!=(const Name& o) const { return id_ != o.id_; }            \
-    constexpr bool operator<(const Name& o) const { return id_ < o.id_; }              \
-  };                                                                                   \
-  inline std::ostream& operator<<(std::ostream& os, const Name& h) {                  \
-    return os << #Name "(" << h.chunk() << ":" << static_cast<int64_t>(h.is_valid() ? h.idx() : -1) \
-              << ")";                                                                  \
+#define MESHPIPE_HANDLE(Name)                                               \
+  class Name : public Handle {                                              \
+   public:                                                                  \
+    using Handle::Handle;                                                   \
+    constexpr bool operator==(const Name& o) const { return id_ == o.id_; } \
+    constexpr bool operator!=(const Name& o) const { return id_ != o.id_; } \
+    constexpr bool operator<(const Name& o) const { return id_ < o.id_; }   \
+  };                                                                        \
+  inline std::ostream& operator<<(std::ostream& os, const Name& h) {        \
+    return os << #Name "(" << h.chunk() << ":"                              \
+              << static_cast<int64_t>(h.is_valid() ? h.idx() : -1) << ")";  \
   }
 
 MESHPIPE_HANDLE(Vertex)

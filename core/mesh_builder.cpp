@@ -16,9 +16,12 @@ std::shared_ptr<BasePropertyArray> add_attribute_property(PropertyContainer& c,
       if (is_integer(s.file_type)) return c.add<int32_t>(name, 0);
       if (s.file_type == ScalarType::Float32) return c.add<float>(name, 0.f);
       return c.add<double>(name, 0.0);
-    case 2: return c.add<Vec2>(name, Vec2::Zero());
-    case 3: return c.add<Vec3>(name, Vec3::Zero());
-    case 4: return c.add<Vec4>(name, Vec4::Zero());
+    case 2:
+      return c.add<Vec2>(name, Vec2::Zero());
+    case 3:
+      return c.add<Vec3>(name, Vec3::Zero());
+    case 4:
+      return c.add<Vec4>(name, Vec4::Zero());
     default:
       throw InvalidArgument("attribute '" + s.name + "' has " + std::to_string(s.components) +
                             " components (1 to 4 supported)");
@@ -30,11 +33,16 @@ int property_components(const BasePropertyArray& a) {
   switch (a.type()) {
     case PropertyType::Int:
     case PropertyType::Float:
-    case PropertyType::Double: return 1;
-    case PropertyType::Vec2: return 2;
-    case PropertyType::Vec3: return 3;
-    case PropertyType::Vec4: return 4;
-    default: return 0;
+    case PropertyType::Double:
+      return 1;
+    case PropertyType::Vec2:
+      return 2;
+    case PropertyType::Vec3:
+      return 3;
+    case PropertyType::Vec4:
+      return 4;
+    default:
+      return 0;
   }
 }
 
@@ -48,7 +56,9 @@ void store_value(BasePropertyArray& a, size_t i, const double* v) {
     case PropertyType::Float:
       static_cast<PropertyArray<float>&>(a).vector()[i] = static_cast<float>(v[0]);
       break;
-    case PropertyType::Double: static_cast<PropertyArray<double>&>(a).vector()[i] = v[0]; break;
+    case PropertyType::Double:
+      static_cast<PropertyArray<double>&>(a).vector()[i] = v[0];
+      break;
     case PropertyType::Vec2:
       static_cast<PropertyArray<Vec2>&>(a).vector()[i] = Vec2(v[0], v[1]);
       break;
@@ -58,7 +68,8 @@ void store_value(BasePropertyArray& a, size_t i, const double* v) {
     case PropertyType::Vec4:
       static_cast<PropertyArray<Vec4>&>(a).vector()[i] = Vec4(v[0], v[1], v[2], v[3]);
       break;
-    default: break;
+    default:
+      break;
   }
 }
 
@@ -69,7 +80,9 @@ void load_value(const BasePropertyArray& a, size_t i, double* v, ScalarType file
       v[0] = file_type == ScalarType::UInt32 ? double(static_cast<uint32_t>(x)) : double(x);
       break;
     }
-    case PropertyType::Float: v[0] = static_cast<const PropertyArray<float>&>(a).vector()[i]; break;
+    case PropertyType::Float:
+      v[0] = static_cast<const PropertyArray<float>&>(a).vector()[i];
+      break;
     case PropertyType::Double:
       v[0] = static_cast<const PropertyArray<double>&>(a).vector()[i];
       break;
@@ -88,7 +101,8 @@ void load_value(const BasePropertyArray& a, size_t i, double* v, ScalarType file
       v[0] = x[0], v[1] = x[1], v[2] = x[2], v[3] = x[3];
       break;
     }
-    default: break;
+    default:
+      break;
   }
 }
 
@@ -244,8 +258,8 @@ void emit_mesh(const HalfedgeMesh& mesh, MeshSink& sink, const EmitOptions& opt)
   const auto& md = mesh.metadata();
   auto vattr = emitted(md.vertex_attributes, mesh.vertex_property_container(),
                        mesh.vertex_properties(), opt.include_new_properties);
-  auto fattr = emitted(md.face_attributes, mesh.face_property_container(),
-                       mesh.face_properties(), opt.include_new_properties);
+  auto fattr = emitted(md.face_attributes, mesh.face_property_container(), mesh.face_properties(),
+                       opt.include_new_properties);
   decltype(vattr) cattr;
   if (opt.include_corner_attributes)
     cattr = emitted(md.corner_attributes, mesh.halfedge_property_container(),

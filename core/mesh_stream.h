@@ -30,10 +30,10 @@ const char* scalar_name(ScalarType t);
 /// property named `name`: 1 component -> int (integer file types) / float (Float32) / double
 /// (Float64) property, 2..4 components -> Vec2/Vec3/Vec4 property.
 struct AttributeSpec {
-  std::string name;                     ///< mesh property name: "normal", "color", "quality"...
-  int components = 1;                   ///< 1..4
+  std::string name;    ///< mesh property name: "normal", "color", "quality"...
+  int components = 1;  ///< 1..4
   ScalarType file_type = ScalarType::Float32;  ///< type in the file, to write it back exactly
-  std::vector<std::string> file_names;  ///< the file's column names, one per component
+  std::vector<std::string> file_names;         ///< the file's column names, one per component
   /// For colors stored as integers: values are divided by this on read (255 for uchar) so the
   /// property holds [0,1], and multiplied back on write. 0 = values kept as they are.
   double normalize = 0.0;
@@ -41,25 +41,25 @@ struct AttributeSpec {
 
 /// Everything a file carries that is not geometry, kept so that a writer can reproduce it.
 struct FileMetadata {
-  std::vector<std::string> comments;  ///< PLY `comment` lines, OBJ `#` header comments
-  std::vector<std::string> obj_info;  ///< PLY `obj_info` lines
-  std::vector<std::string> mtllibs;   ///< OBJ `mtllib` file names
-  std::vector<std::string> materials; ///< OBJ `usemtl` names, indexed by face property "material"
-  std::string stl_header;             ///< binary STL 80-byte header / ascii `solid` name
-  std::string source_format;          ///< "ply-binary-le", "ply-binary-be", "ply-ascii", "obj",
-                                      ///< "stl-binary", "stl-ascii"
-  ScalarType face_count_type = ScalarType::UInt8;   ///< PLY list count type of faces
-  ScalarType face_index_type = ScalarType::Int32;   ///< PLY list index type of faces
-  std::vector<AttributeSpec> vertex_attributes;     ///< in file order
-  std::vector<AttributeSpec> face_attributes;       ///< in file order
-  std::vector<AttributeSpec> corner_attributes;     ///< per face corner (OBJ vt/vn)
+  std::vector<std::string> comments;   ///< PLY `comment` lines, OBJ `#` header comments
+  std::vector<std::string> obj_info;   ///< PLY `obj_info` lines
+  std::vector<std::string> mtllibs;    ///< OBJ `mtllib` file names
+  std::vector<std::string> materials;  ///< OBJ `usemtl` names, indexed by face property "material"
+  std::string stl_header;              ///< binary STL 80-byte header / ascii `solid` name
+  std::string source_format;           ///< "ply-binary-le", "ply-binary-be", "ply-ascii", "obj",
+                                       ///< "stl-binary", "stl-ascii"
+  ScalarType face_count_type = ScalarType::UInt8;  ///< PLY list count type of faces
+  ScalarType face_index_type = ScalarType::Int32;  ///< PLY list index type of faces
+  std::vector<AttributeSpec> vertex_attributes;    ///< in file order
+  std::vector<AttributeSpec> face_attributes;      ///< in file order
+  std::vector<AttributeSpec> corner_attributes;    ///< per face corner (OBJ vt/vn)
 };
 
 /// Up-front description of a stream.
 struct StreamHeader {
-  std::string source;                     ///< file name, for messages
-  std::optional<uint64_t> vertex_count;   ///< known before reading (PLY, binary STL)
-  std::optional<uint64_t> face_count;     ///< known before reading (PLY, binary STL)
+  std::string source;                        ///< file name, for messages
+  std::optional<uint64_t> vertex_count;      ///< known before reading (PLY, binary STL)
+  std::optional<uint64_t> face_count;        ///< known before reading (PLY, binary STL)
   Precision precision = Precision::Float32;  ///< precision of positions in the source
   FileMetadata metadata;
 };
@@ -89,14 +89,14 @@ struct FaceBatch {
 
 /// What a reader counted while reading.
 struct ReadStats {
-  uint64_t vertices = 0;          ///< vertices handed out
-  uint64_t faces = 0;             ///< faces handed out (after tristrip expansion)
-  uint64_t skipped_faces = 0;     ///< bad faces skipped under `lenient`
-  uint64_t skipped_vertices = 0;  ///< vertices with NaN/Inf coordinates under `lenient`
-  uint64_t ignored_lines = 0;     ///< OBJ statements not understood, ignored
-  uint64_t skipped_elements = 0;  ///< PLY elements of unknown kind skipped
-  uint64_t tristrips = 0;         ///< PLY tristrip lists expanded into triangles
-  uint64_t bytes = 0;             ///< bytes read
+  uint64_t vertices = 0;              ///< vertices handed out
+  uint64_t faces = 0;                 ///< faces handed out (after tristrip expansion)
+  uint64_t skipped_faces = 0;         ///< bad faces skipped under `lenient`
+  uint64_t skipped_vertices = 0;      ///< vertices with NaN/Inf coordinates under `lenient`
+  uint64_t ignored_lines = 0;         ///< OBJ statements not understood, ignored
+  uint64_t skipped_elements = 0;      ///< PLY elements of unknown kind skipped
+  uint64_t tristrips = 0;             ///< PLY tristrip lists expanded into triangles
+  uint64_t bytes = 0;                 ///< bytes read
   std::vector<std::string> warnings;  ///< one line each, for the report
 };
 

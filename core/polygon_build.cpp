@@ -100,9 +100,12 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   for (uint64_t k = 0; k < arity_hist.size(); ++k) {
     if (!arity_hist[k]) continue;
     r.arity_counts.emplace_back(static_cast<uint32_t>(k), arity_hist[k]);
-    if (k == 3) r.faces_by_arity[0] += arity_hist[k];
-    else if (k == 4) r.faces_by_arity[1] += arity_hist[k];
-    else if (k > 4) r.faces_by_arity[2] += arity_hist[k];
+    if (k == 3)
+      r.faces_by_arity[0] += arity_hist[k];
+    else if (k == 4)
+      r.faces_by_arity[1] += arity_hist[k];
+    else if (k > 4)
+      r.faces_by_arity[2] += arity_hist[k];
   }
   for (size_t v = 0; v < nv0; ++v) r.referenced_vertices += referenced[v];
   referenced.clear();
@@ -191,8 +194,10 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   std::vector<uint8_t> raw_multi(nv0, 0);
   for (uint32_t c = 0; c < H; ++c) {
     const uint32_t v = cv[c], root = raw_fans.find(c);
-    if (first_root[v] == kNone) first_root[v] = root;
-    else if (first_root[v] != root) raw_multi[v] = 1;
+    if (first_root[v] == kNone)
+      first_root[v] = root;
+    else if (first_root[v] != root)
+      raw_multi[v] = 1;
   }
   for (size_t v = 0; v < nv0; ++v) r.nonmanifold_vertices += raw_multi[v];
   raw_fans.parent.clear();
@@ -291,7 +296,7 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   }
   for (uint32_t c = 0; c < H; ++c) {
     if (twin[c] != kNone) continue;
-    const uint32_t b = hmap[c] ^ 1u;        // ends at u = cv[c]
+    const uint32_t b = hmap[c] ^ 1u;          // ends at u = cv[c]
     const uint32_t nb = boundary_out[cv[c]];  // the boundary halfedge leaving u
     hc[b].next = nb;
     hc[nb].prev = b;

@@ -21,13 +21,20 @@ enum class PropertyType : uint8_t { Int, Float, Double, Vec2, Vec3, Vec4, Other 
 
 template <class T>
 constexpr PropertyType property_type_of() {
-  if constexpr (std::is_same_v<T, int32_t>) return PropertyType::Int;
-  else if constexpr (std::is_same_v<T, float>) return PropertyType::Float;
-  else if constexpr (std::is_same_v<T, double>) return PropertyType::Double;
-  else if constexpr (std::is_same_v<T, Vec2>) return PropertyType::Vec2;
-  else if constexpr (std::is_same_v<T, Vec3>) return PropertyType::Vec3;
-  else if constexpr (std::is_same_v<T, Vec4>) return PropertyType::Vec4;
-  else return PropertyType::Other;
+  if constexpr (std::is_same_v<T, int32_t>)
+    return PropertyType::Int;
+  else if constexpr (std::is_same_v<T, float>)
+    return PropertyType::Float;
+  else if constexpr (std::is_same_v<T, double>)
+    return PropertyType::Double;
+  else if constexpr (std::is_same_v<T, Vec2>)
+    return PropertyType::Vec2;
+  else if constexpr (std::is_same_v<T, Vec3>)
+    return PropertyType::Vec3;
+  else if constexpr (std::is_same_v<T, Vec4>)
+    return PropertyType::Vec4;
+  else
+    return PropertyType::Other;
 }
 
 /// Name of a property type ("int", "float", "double", "vec2", "vec3", "vec4", "other").
@@ -161,8 +168,8 @@ class PropertyContainer {
     return nullptr;
   }
   bool remove(const std::string& name) {
-    auto it = std::find_if(arrays_.begin(), arrays_.end(),
-                           [&](auto& a) { return a->name() == name; });
+    auto it =
+        std::find_if(arrays_.begin(), arrays_.end(), [&](auto& a) { return a->name() == name; });
     if (it == arrays_.end()) return false;
     arrays_.erase(it);
     return true;

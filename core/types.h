@@ -15,7 +15,9 @@ using Vec3 = Eigen::Matrix<double, 3, 1>;
 using Vec4 = Eigen::Matrix<double, 4, 1>;
 
 /// Euclidean distance between two points.
-inline double distance(const Vec3& a, const Vec3& b) { return (a - b).norm(); }
+inline double distance(const Vec3& a, const Vec3& b) {
+  return (a - b).norm();
+}
 
 /// An axis-aligned bounding box; empty when min > max.
 struct BBox {
