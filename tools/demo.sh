@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# The main job on a built-in example: generate a scan-like mesh with `meshpipe synth`, write
+# it, read it back in every format and print its report.
+set -euo pipefail
+MESHPIPE=${MESHPIPE:-meshpipe}
+OUT=${DEMO_DIR:-/tmp/meshpipe-demo}
+FACES=${DEMO_FACES:-500000}
+mkdir -p "$OUT"
+
+echo "== meshpipe synth: a scan-like mesh of about $FACES faces"
+"$MESHPIPE" synth "$OUT/scan.ply" --faces "$FACES" --seed 7
+echo
+echo "== meshpipe info: read it back"
+"$MESHPIPE" info "$OUT/scan.ply"
+echo
+echo "== meshpipe convert: PLY -> OBJ -> STL, each read back"
+"$MESHPIPE" convert "$OUT/scan.ply" "$OUT/scan.obj"
+"$MESHPIPE" convert "$OUT/scan.obj" "$OUT/scan.stl"
+"$MESHPIPE" info "$OUT/scan.stl" --json
+echo
+echo "demo files are in $OUT"
