@@ -1,0 +1,80 @@
+#include "ooc/mesh_io.h"
+
+#include <algorithm>
+#include <cctype>
+
+#include "ooc/obj_io.h"
+#include "ooc/ply_io.h"
+#include "ooc/stl_io.h"
+
+namespace meshpipe {
+
+FileFormat format_from_path(const std::string& path) {
+  const auto dot = path.find_last_of('.');
+  std::string ext = dot == std::string::npos ? "" : path.substr(dot + 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  if (ext == "ply") return FileFormat::Ply;
+  if (ext == "obj") return FileFormat::Obj;
+  if (ext == "stl") return FileFormat::Stl;
+  throw InvalidArgument(path + ": unknown file type '." + ext +
+                        "' (MeshPipe reads and writes .ply, .obj and .stl)");
+}
+
+ReadStats read_stream(const std::string& path, MeshSink& sink, const ReadOptions& options) {
+  switch (format_from_path(path)) {
+    case FileFormat::Ply:
+      return read_ply(path, sink, options);
+    case FileFormat::Obj:
+      return read_obj(path, sink, options);
+    case FileFormat::Stl:
+      return read_stl(path, sink, options);
+  }
+  return {};
+}
+
+LoadResult load_mesh(const std::string& path, const ReadOptions& options) {
+  LoadResult r;
+  MeshBuilder builder(r.mesh);
+  read_stream(path, builder, options);
+  r.build = builder.report();
+  r.read = builder.read_stats();
+  return r;
+}
+
+std::unique_ptr<MeshSink> make_writer(const std::string& path, const WriteOptions& options) {
+  switch (format_from_path(path)) {
+    case FileFormat::Ply: {
+      PlyWriteOptions o;
+      if (!options.ply_format.empty()) {
+        if (options.ply_format == "ascii")
+          o.format = PlyFormat::Ascii;
+        else if (options.ply_format == "binary_little_endian" || options.ply_format == "binary")
+          o.format = PlyFormat::BinaryLittleEndian;
+        else if (options.ply_format == "binary_big_endian")
+          o.format = PlyFormat::BinaryBigEndian;
+        else
+          throw InvalidArgument("unknown PLY format '" + options.ply_format +
+                                "' (ascii, binary_little_endian, binary_big_endian)");
+      }
+      return std::make_unique<PlyWriter>(path, o);
+    }
+    case FileFormat::Obj:
+      return std::make_unique<ObjWriter>(path);
+    case FileFormat::Stl: {
+      StlWriteOptions o;
+      o.binary = options.stl_binary;
+      return std::make_unique<StlWriter>(path, o);
+    }
+  }
+  return nullptr;
+}
+
+void save_mesh(const HalfedgeMesh& mesh, const std::string& path, const WriteOptions& options) {
+  auto writer = make_writer(path, options);
+  EmitOptions eo;
+  eo.source = path;
+  emit_mesh(mesh, *writer, eo);
+}
+
+}  // namespace meshpipe

@@ -1,0 +1,223 @@
+#include "tools/cli.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <functional>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "core/memory.h"
+#include "ooc/convert.h"
+#include "ooc/mesh_io.h"
+#include "ops/mesh_info.h"
+#include "tools/progress.h"
+#include "tools/synth.h"
+
+namespace meshpipe {
+
+namespace {
+
+const char* kUsage =
+    "usage: meshpipe <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  info FILE [--json] [--lenient]\n"
+    "      counts of a PLY, OBJ or STL file as read: vertices, faces by arity, edges,\n"
+    "      boundary edges and loops, components, non-manifold edges and vertices (and how\n"
+    "      they are split), degenerate faces, bounding box, time and peak memory\n"
+    "  convert IN OUT [--lenient] [--ply-format ascii|binary_little_endian|binary_big_endian]\n"
+    "                 [--stl-ascii]\n"
+    "      convert between PLY, OBJ and STL, keeping every attribute both formats can hold\n"
+    "  synth OUT --faces N [--seed S] [--open] [--holes H] [--noise X]\n"
+    "      write a scan-like mesh of about N faces (streaming: any size, little memory)\n"
+    "  help | --help     this text\n"
+    "  --version         the version\n"
+    "\n"
+    "Errors name the file and the line or byte; exit codes: 0 ok, 1 error, 2 usage,\n"
+    "130 cancelled (Ctrl-C).\n";
+
+struct Args {
+  std::vector<std::string> positional;
+  std::map<std::string, std::string> options;  // --name -> value ("" for flags)
+};
+
+class UsageError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// Parse `argv[first..]`; `with_value` lists the options that take a value.
+Args parse(int argc, char** argv, int first, const std::vector<std::string>& with_value,
+           const std::vector<std::string>& flags) {
+  Args a;
+  for (int i = first; i < argc; ++i) {
+    std::string s = argv[i];
+    if (s.rfind("--", 0) == 0 && s.size() > 2) {
+      std::string name = s.substr(2), value;
+      auto eq = name.find('=');
+      if (eq != std::string::npos) {
+        value = name.substr(eq + 1);
+        name = name.substr(0, eq);
+      }
+      const bool takes = std::find(with_value.begin(), with_value.end(), name) != with_value.end();
+      const bool flag = std::find(flags.begin(), flags.end(), name) != flags.end();
+      if (!takes && !flag) throw UsageError("unknown option --" + name);
+      if (takes && eq == std::string::npos) {
+        if (i + 1 >= argc) throw UsageError("option --" + name + " needs a value");
+        value = argv[++i];
+      }
+      a.options[name] = value;
+    } else {
+      a.positional.push_back(s);
+    }
+  }
+  return a;
+}
+
+uint64_t parse_count(const std::string& name, const std::string& v) {
+  // Accept 1000000, 1e6, 10M, 2k, 1G.
+  char* end = nullptr;
+  double x = std::strtod(v.c_str(), &end);
+  std::string suffix = end ? std::string(end) : "";
+  if (suffix == "k" || suffix == "K")
+    x *= 1e3;
+  else if (suffix == "m" || suffix == "M")
+    x *= 1e6;
+  else if (suffix == "g" || suffix == "G")
+    x *= 1e9;
+  else if (!suffix.empty())
+    throw UsageError("--" + name + ": not a number: " + v);
+  if (!(x >= 0) || x > 1e15) throw UsageError("--" + name + ": out of range: " + v);
+  return static_cast<uint64_t>(x + 0.5);
+}
+
+ReadOptions read_options(const Args& a, const std::string& label) {
+  ReadOptions o;
+  o.lenient = a.options.count("lenient") > 0;
+  o.progress = terminal_progress(label);
+  return o;
+}
+
+int cmd_info(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {}, {"json", "lenient"});
+  if (a.positional.size() != 1) throw UsageError("info takes one FILE");
+  MeshInfo info = mesh_info(a.positional[0], read_options(a, "reading"));
+  if (a.options.count("json"))
+    std::printf("%s\n", to_json(info).c_str());
+  else
+    std::printf("%s", to_text(info).c_str());
+  return 0;
+}
+
+/// Runs `fn`; if it throws, removes the half-written `out` before passing the error on.
+template <class Fn>
+auto removing_on_failure(const std::string& out, Fn&& fn) {
+  try {
+    return fn();
+  } catch (...) {
+    std::error_code ec;
+    std::filesystem::remove(out, ec);
+    throw;
+  }
+}
+
+int cmd_convert(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"ply-format"}, {"lenient", "stl-ascii"});
+  if (a.positional.size() != 2) throw UsageError("convert takes IN and OUT");
+  const std::string& in = a.positional[0];
+  const std::string& out = a.positional[1];
+  format_from_path(in);
+  format_from_path(out);
+  if (std::filesystem::exists(out) && std::filesystem::equivalent(in, out))
+    throw InvalidArgument("convert: IN and OUT are the same file: " + in);
+  WriteOptions wo;
+  if (a.options.count("ply-format")) wo.ply_format = a.options["ply-format"];
+  wo.stl_binary = a.options.count("stl-ascii") == 0;
+  ConvertReport r = removing_on_failure(
+      out, [&] { return convert_file(in, out, read_options(a, "converting"), wo); });
+  std::printf("%s -> %s: %llu vertices, %llu faces in %.3f s (%d pass%s), peak memory %.1f MiB\n",
+              in.c_str(), out.c_str(), static_cast<unsigned long long>(r.vertices),
+              static_cast<unsigned long long>(r.faces), r.seconds, r.passes,
+              r.passes > 1 ? "es" : "", peak_rss_bytes() / 1048576.0);
+  for (auto& w : r.read.warnings) std::printf("  warning: %s\n", w.c_str());
+  if (r.read.skipped_faces || r.read.skipped_vertices)
+    std::printf("  skipped (lenient): %llu faces, %llu bad vertices\n",
+                static_cast<unsigned long long>(r.read.skipped_faces),
+                static_cast<unsigned long long>(r.read.skipped_vertices));
+  return 0;
+}
+
+int cmd_synth(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"faces", "seed", "holes", "noise", "ply-format"},
+                 {"open", "closed", "stl-ascii"});
+  if (a.positional.size() != 1) throw UsageError("synth takes one OUT file");
+  if (!a.options.count("faces")) throw UsageError("synth needs --faces N");
+  const std::string& out = a.positional[0];
+  SynthOptions o;
+  o.faces = parse_count("faces", a.options["faces"]);
+  if (a.options.count("seed")) o.seed = parse_count("seed", a.options["seed"]);
+  if (a.options.count("holes"))
+    o.holes = static_cast<int>(parse_count("holes", a.options["holes"]));
+  if (a.options.count("noise")) o.noise = std::stod(a.options["noise"]);
+  o.closed = a.options.count("open") == 0;
+  o.progress = terminal_progress("generating");
+  WriteOptions wo;
+  if (a.options.count("ply-format")) wo.ply_format = a.options["ply-format"];
+  wo.stl_binary = a.options.count("stl-ascii") == 0;
+  SynthStats s = removing_on_failure(out, [&] {
+    auto writer = make_writer(out, wo);
+    return synthesize_scan(*writer, o);
+  });
+  std::printf(
+      "%s: %llu vertices (%llu referenced), %llu triangles, %llu holes, %s surface, seed %llu, "
+      "%.3f s (%.1f M faces/s), peak memory %.1f MiB\n",
+      out.c_str(), static_cast<unsigned long long>(s.vertices),
+      static_cast<unsigned long long>(s.referenced_vertices),
+      static_cast<unsigned long long>(s.faces), static_cast<unsigned long long>(s.holes),
+      o.closed ? "closed" : "open", static_cast<unsigned long long>(o.seed), s.seconds,
+      s.seconds > 0 ? s.faces / s.seconds / 1e6 : 0.0, peak_rss_bytes() / 1048576.0);
+  return 0;
+}
+
+}  // namespace
+
+int run_cli(int argc, char** argv) {
+  install_interrupt_handler();
+  if (argc < 2) {
+    std::fputs(kUsage, stderr);
+    return 2;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "help" || cmd == "--help" || cmd == "-h") {
+      std::fputs(kUsage, stdout);
+      return 0;
+    }
+    if (cmd == "--version" || cmd == "version") {
+      std::printf("meshpipe 0.1.0\n");
+      return 0;
+    }
+    if (cmd == "info") return cmd_info(argc, argv);
+    if (cmd == "convert") return cmd_convert(argc, argv);
+    if (cmd == "synth") return cmd_synth(argc, argv);
+    throw UsageError("unknown command '" + cmd + "'");
+  } catch (const UsageError& e) {
+    std::fprintf(stderr, "meshpipe: %s\n\n%s", e.what(), kUsage);
+    return 2;
+  } catch (const Cancelled&) {
+    std::fprintf(stderr, "\nmeshpipe: cancelled\n");
+    return 130;
+  } catch (const std::bad_alloc&) {
+    std::fprintf(stderr, "meshpipe: out of memory\n");
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "meshpipe: error: %s\n", e.what());
+    return 1;
+  }
+}
+
+}  // namespace meshpipe
