@@ -1,6 +1,7 @@
 #include "core/mesh_builder.h"
 
 #include <cmath>
+#include <limits>
 
 namespace meshpipe {
 
@@ -246,6 +247,33 @@ void MeshBuilder::end(const ReadStats& stats) {
 }
 
 // ------------------------------------------------------------------ emit_mesh
+
+EmitLayout emit_layout(const HalfedgeMesh& mesh, const EmitOptions& opt) {
+  const auto& md = mesh.metadata();
+  EmitLayout l;
+  for (auto& a : emitted(md.vertex_attributes, mesh.vertex_property_container(),
+                         mesh.vertex_properties(), opt.include_new_properties))
+    l.vertex.push_back(a.first);
+  for (auto& a : emitted(md.face_attributes, mesh.face_property_container(), mesh.face_properties(),
+                         opt.include_new_properties))
+    l.face.push_back(a.first);
+  if (opt.include_corner_attributes)
+    for (auto& a : emitted(md.corner_attributes, mesh.halfedge_property_container(),
+                           mesh.halfedge_properties(), opt.include_new_properties))
+      l.corner.push_back(a.first);
+  return l;
+}
+
+void load_attribute(const PropertyContainer& c, const AttributeSpec& spec, const uint32_t* ids,
+                    size_t n, double* out) {
+  auto a = c.find(spec.name);
+  const int k = spec.components;
+  if (!a || property_components(*a) != k) {
+    std::fill(out, out + k * n, std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  for (size_t i = 0; i < n; ++i) load_value(*a, ids[i], out + k * i, spec.file_type);
+}
 
 void emit_mesh(const HalfedgeMesh& mesh, MeshSink& sink, const EmitOptions& opt) {
   const bool garbage = mesh.has_garbage();

@@ -62,4 +62,16 @@ struct EmitOptions {
 /// names kept), then from other user properties.
 void emit_mesh(const HalfedgeMesh& mesh, MeshSink& sink, const EmitOptions& options = {});
 
+/// The attribute layouts emit_mesh() uses for `mesh`: its metadata layouts whose property
+/// exists, then (with include_new_properties) the other user properties.
+struct EmitLayout {
+  std::vector<AttributeSpec> vertex, face, corner;
+};
+EmitLayout emit_layout(const HalfedgeMesh& mesh, const EmitOptions& options = {});
+
+/// Values of the property named spec.name in `c` for elements `ids` (spec.components doubles
+/// each, written to `out`). Missing property: NaN values.
+void load_attribute(const PropertyContainer& c, const AttributeSpec& spec, const uint32_t* ids,
+                    size_t n, double* out);
+
 }  // namespace meshpipe

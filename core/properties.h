@@ -54,6 +54,8 @@ class BasePropertyArray {
   virtual std::shared_ptr<BasePropertyArray> clone() const = 0;
   virtual std::shared_ptr<BasePropertyArray> empty_clone() const = 0;
   virtual size_t size() const = 0;
+  /// Bytes the array holds in memory (its capacity).
+  virtual size_t bytes() const = 0;
   virtual PropertyType type() const = 0;
   virtual const std::type_info& type_info() const = 0;
   const std::string& name() const { return name_; }
@@ -81,6 +83,7 @@ class PropertyArray : public BasePropertyArray {
     return std::make_shared<PropertyArray<T>>(name(), default_);
   }
   size_t size() const override { return data_.size(); }
+  size_t bytes() const override { return data_.capacity() * sizeof(T); }
   PropertyType type() const override { return property_type_of<T>(); }
   const std::type_info& type_info() const override { return typeid(T); }
 
@@ -181,6 +184,12 @@ class PropertyContainer {
   }
   const std::vector<std::shared_ptr<BasePropertyArray>>& arrays() const { return arrays_; }
   size_t size() const { return size_; }
+  /// Bytes all arrays hold in memory.
+  size_t bytes() const {
+    size_t b = 0;
+    for (auto& a : arrays_) b += a->bytes();
+    return b;
+  }
   void reserve(size_t n) {
     for (auto& a : arrays_) a->reserve(n);
   }

@@ -5,7 +5,11 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
+#include <map>
+#include <mutex>
 #include <sstream>
+#include <unordered_map>
 
 #include "core/memory.h"
 #include "ooc/mesh_io.h"
@@ -155,6 +159,17 @@ std::string to_json(const MeshInfo& i) {
   o << ", \"bbox_min\": " << json_vec(i.bbox.min, i.bbox.empty());
   o << ", \"bbox_max\": " << json_vec(i.bbox.max, i.bbox.empty());
   o << ", \"file_bytes\": " << i.file_bytes;
+  if (i.is_store) {
+    o << ", \"chunks\": " << i.chunks;
+    o << ", \"chunk_faces_min\": " << i.chunk_faces_min;
+    o << ", \"chunk_faces_max\": " << i.chunk_faces_max;
+    o << ", \"chunk_faces_mean\": " << json_number(i.chunk_faces_mean);
+    o << ", \"seam_vertices\": " << i.seam_vertices;
+    o << ", \"raw_bytes\": " << i.raw_bytes;
+    o << ", \"compression_ratio\": "
+      << json_number(i.file_bytes ? double(i.raw_bytes) / double(i.file_bytes) : 0.0);
+    o << ", \"generation\": " << i.generation;
+  }
   o << ", \"seconds\": " << json_number(i.seconds);
   o << ", \"peak_rss_bytes\": " << i.peak_rss_bytes;
   o << "}";
@@ -215,6 +230,18 @@ std::string to_text(const MeshInfo& i) {
     row("bounding box", buf);
     std::snprintf(buf, sizeof buf, "%.9g", i.bbox.diagonal());
     row("diagonal", buf);
+  }
+  if (i.is_store) {
+    row("chunks", n(i.chunks) + " (faces per chunk: min " + n(i.chunk_faces_min) + ", mean " +
+                      n(uint64_t(i.chunk_faces_mean + 0.5)) + ", max " + n(i.chunk_faces_max) +
+                      ")");
+    row("seam vertices", n(i.seam_vertices));
+    std::snprintf(buf, sizeof buf, "%s on disk, %s raw (compression %.2fx)",
+                  human_bytes(double(i.file_bytes)).c_str(),
+                  human_bytes(double(i.raw_bytes)).c_str(),
+                  i.file_bytes ? double(i.raw_bytes) / double(i.file_bytes) : 0.0);
+    row("store", buf);
+    row("generation", n(i.generation));
   }
   for (auto& w : i.warnings) row("warning", w);
   std::snprintf(buf, sizeof buf, "%.3f s, peak memory %s", i.seconds,

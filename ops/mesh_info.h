@@ -9,6 +9,7 @@
 
 #include "core/mesh_stream.h"
 #include "core/types.h"
+#include "ooc/chunk_cache.h"
 
 namespace meshpipe {
 
@@ -46,6 +47,14 @@ struct MeshInfo {
   std::vector<std::string> vertex_attributes, face_attributes, corner_attributes;
   std::vector<std::string> warnings;
   BBox bbox;  ///< of all vertices in the file
+  // Stores only (info of a .mps directory).
+  bool is_store = false;
+  uint64_t chunks = 0;
+  uint64_t chunk_faces_min = 0, chunk_faces_max = 0;
+  double chunk_faces_mean = 0;
+  uint64_t seam_vertices = 0;
+  uint64_t raw_bytes = 0;  ///< chunk sections before compression
+  uint64_t generation = 0;
   uint64_t file_bytes = 0;
   double seconds = 0;
   uint64_t peak_rss_bytes = 0;
@@ -55,6 +64,13 @@ struct MeshInfo {
 /// @param options  reader options (lenient, progress)
 /// @throws FormatError, IoError as the readers do
 MeshInfo mesh_info(const std::string& path, const ReadOptions& options = {});
+
+/// Report of a store (a .mps directory): the same counts, computed chunk by chunk under the
+/// memory budget, plus chunk count and size spread, seam vertices, bytes on disk and compression.
+/// @param budget  chunk cache bytes; 0 = default_memory_budget()
+/// @param cache_stats  if not null, receives the chunk cache statistics of the scan
+MeshInfo store_info(const std::string& store_path, uint64_t budget = 0,
+                    const ProgressFn& progress = {}, CacheStats* cache_stats = nullptr);
 
 /// The report as one JSON object (keys as in MeshInfo; faces_by_arity as {"3": n, ...}).
 std::string to_json(const MeshInfo& info);

@@ -11,8 +11,12 @@
 
 #include "core/error.h"
 #include "core/memory.h"
+#include "ooc/chunk_cache.h"
 #include "ooc/convert.h"
+#include "ooc/export.h"
+#include "ooc/importer.h"
 #include "ooc/mesh_io.h"
+#include "ooc/store.h"
 #include "ops/mesh_info.h"
 #include "tools/progress.h"
 #include "tools/synth.h"
@@ -25,10 +29,17 @@ const char* kUsage =
     "usage: meshpipe <command> [options]\n"
     "\n"
     "commands:\n"
-    "  info FILE [--json] [--lenient]\n"
+    "  info FILE|STORE [--json] [--lenient] [--memory SIZE] [--stats]\n"
     "      counts of a PLY, OBJ or STL file as read: vertices, faces by arity, edges,\n"
     "      boundary edges and loops, components, non-manifold edges and vertices (and how\n"
-    "      they are split), degenerate faces, bounding box, time and peak memory\n"
+    "      they are split), degenerate faces, bounding box, time and peak memory; for a store\n"
+    "      (.mps) also chunks, seam vertices, bytes on disk and compression\n"
+    "  import FILE STORE.mps [--memory SIZE] [--chunk-faces N] [--tmp DIR] [--lenient]\n"
+    "      turn a PLY, OBJ or STL file of any size into a chunked store, within SIZE of memory\n"
+    "  export STORE.mps OUT [--memory SIZE] [--ply-format F] [--stl-ascii]\n"
+    "      stream a store back out to PLY, OBJ or STL, seam copies welded\n"
+    "  verify STORE.mps\n"
+    "      check every checksum, each chunk's topology and the seam tables between chunks\n"
     "  convert IN OUT [--lenient] [--ply-format ascii|binary_little_endian|binary_big_endian]\n"
     "                 [--stl-ascii]\n"
     "      convert between PLY, OBJ and STL, keeping every attribute both formats can hold\n"
@@ -102,15 +113,100 @@ ReadOptions read_options(const Args& a, const std::string& label) {
   return o;
 }
 
+uint64_t memory_option(const Args& a) {
+  auto it = a.options.find("memory");
+  return it == a.options.end() ? 0 : parse_memory_size(it->second);
+}
+
+void print_cache_stats(const CacheStats& s) {
+  std::printf(
+      "cache: budget %.1f MiB, %llu hits, %llu misses, %llu evictions, %llu write-backs, "
+      "read %.1f MiB, written %.1f MiB, peak resident %.1f MiB\n",
+      s.budget_bytes / 1048576.0, (unsigned long long)s.hits, (unsigned long long)s.misses,
+      (unsigned long long)s.evictions, (unsigned long long)s.writebacks, s.bytes_read / 1048576.0,
+      s.bytes_written / 1048576.0, s.peak_resident_bytes / 1048576.0);
+}
+
 int cmd_info(int argc, char** argv) {
-  Args a = parse(argc, argv, 2, {}, {"json", "lenient"});
-  if (a.positional.size() != 1) throw UsageError("info takes one FILE");
-  MeshInfo info = mesh_info(a.positional[0], read_options(a, "reading"));
+  Args a = parse(argc, argv, 2, {"memory"}, {"json", "lenient", "stats"});
+  if (a.positional.size() != 1) throw UsageError("info takes one FILE or STORE");
+  const std::string& path = a.positional[0];
+  MeshInfo info;
+  CacheStats stats;
+  const bool store = std::filesystem::is_directory(path);
+  if (store)
+    info = store_info(path, memory_option(a), terminal_progress("scanning"), &stats);
+  else
+    info = mesh_info(path, read_options(a, "reading"));
   if (a.options.count("json"))
     std::printf("%s\n", to_json(info).c_str());
   else
     std::printf("%s", to_text(info).c_str());
+  if (store && a.options.count("stats")) print_cache_stats(stats);
   return 0;
+}
+
+int cmd_import(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"memory", "chunk-faces", "tmp"}, {"lenient"});
+  if (a.positional.size() != 2) throw UsageError("import takes FILE and STORE");
+  ImportOptions o;
+  o.memory_budget = memory_option(a);
+  if (a.options.count("chunk-faces"))
+    o.chunk_faces = static_cast<uint32_t>(parse_count("chunk-faces", a.options["chunk-faces"]));
+  if (a.options.count("tmp")) o.tmp_dir = a.options["tmp"];
+  o.read.lenient = a.options.count("lenient") > 0;
+  o.progress = terminal_progress("importing");
+  ImportReport r = import_mesh(a.positional[0], a.positional[1], o);
+  std::printf(
+      "%s -> %s: %llu vertices, %llu faces, %llu edges (%llu boundary) in %llu chunks "
+      "(%llu-%llu faces each), %llu seam vertices; %.1f MiB on disk (%.2fx compression); "
+      "%.2f s (%.2f M faces/s), peak memory %.1f MiB\n",
+      a.positional[0].c_str(), a.positional[1].c_str(), (unsigned long long)r.vertices,
+      (unsigned long long)r.faces, (unsigned long long)r.edges,
+      (unsigned long long)r.boundary_edges, (unsigned long long)r.chunks,
+      (unsigned long long)r.min_chunk_faces, (unsigned long long)r.max_chunk_faces,
+      (unsigned long long)r.seam_vertices, r.bytes_on_disk / 1048576.0,
+      r.bytes_on_disk ? double(r.raw_bytes) / double(r.bytes_on_disk) : 0.0, r.seconds,
+      r.seconds > 0 ? r.faces / r.seconds / 1e6 : 0.0, r.peak_rss_bytes / 1048576.0);
+  if (r.degenerate_faces || r.nonmanifold_edges || r.split_vertices)
+    std::printf(
+        "  repaired: %llu degenerate faces dropped, %llu non-manifold edges cut, %llu "
+        "vertices split\n",
+        (unsigned long long)r.degenerate_faces, (unsigned long long)r.nonmanifold_edges,
+        (unsigned long long)r.split_vertices);
+  if (r.read.skipped_faces || r.read.skipped_vertices)
+    std::printf("  skipped (lenient): %llu faces, %llu bad vertices\n",
+                (unsigned long long)r.read.skipped_faces,
+                (unsigned long long)r.read.skipped_vertices);
+  return 0;
+}
+
+int cmd_export(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"memory", "ply-format"}, {"stl-ascii", "stats"});
+  if (a.positional.size() != 2) throw UsageError("export takes STORE and OUT");
+  ExportOptions o;
+  o.memory_budget = memory_option(a);
+  if (a.options.count("ply-format")) o.write.ply_format = a.options["ply-format"];
+  o.write.stl_binary = a.options.count("stl-ascii") == 0;
+  o.progress = terminal_progress("exporting");
+  format_from_path(a.positional[1]);
+  ExportReport r = export_store(a.positional[0], a.positional[1], o);
+  std::printf("%s -> %s: %llu vertices, %llu faces in %.2f s, peak memory %.1f MiB\n",
+              a.positional[0].c_str(), a.positional[1].c_str(), (unsigned long long)r.vertices,
+              (unsigned long long)r.faces, r.seconds, peak_rss_bytes() / 1048576.0);
+  if (a.options.count("stats")) print_cache_stats(r.cache);
+  return 0;
+}
+
+int cmd_verify(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {}, {});
+  if (a.positional.size() != 1) throw UsageError("verify takes one STORE");
+  VerifyReport r = verify_store(a.positional[0], terminal_progress("verifying"));
+  for (auto& p : r.problems) std::printf("%s\n", p.c_str());
+  std::printf("%s: %llu chunks, %.1f MiB checked: %s\n", a.positional[0].c_str(),
+              (unsigned long long)r.chunks_checked, r.bytes_checked / 1048576.0,
+              r.ok() ? "ok" : (std::to_string(r.problems.size()) + " problems").c_str());
+  return r.ok() ? 0 : 1;
 }
 
 /// Runs `fn`; if it throws, removes the half-written `out` before passing the error on.
@@ -204,6 +300,9 @@ int run_cli(int argc, char** argv) {
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "convert") return cmd_convert(argc, argv);
     if (cmd == "synth") return cmd_synth(argc, argv);
+    if (cmd == "import") return cmd_import(argc, argv);
+    if (cmd == "export") return cmd_export(argc, argv);
+    if (cmd == "verify") return cmd_verify(argc, argv);
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::fprintf(stderr, "meshpipe: %s\n\n%s", e.what(), kUsage);

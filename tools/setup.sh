@@ -15,6 +15,7 @@ PACKAGES=(
   libtbb-dev          # parallel loops and sorts (core, ooc, ops)
   liblz4-dev          # compression of store pages (ooc)
   libxxhash-dev       # checksums of store pages (ooc)
+  nlohmann-json3-dev  # the store manifest (ooc)
   pybind11-dev        # the meshpipe Python module
   python3-dev         # Python headers for the module
   python3-numpy       # numpy arrays in the Python API

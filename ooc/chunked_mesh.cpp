@@ -1,0 +1,352 @@
+#include "ooc/chunked_mesh.h"
+
+#include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <atomic>
+#include <mutex>
+#include <thread>
+#include <unordered_map>
+
+#include "ooc/mesh_io.h"
+#include "ooc/store.h"
+
+namespace meshpipe {
+
+struct ChunkedMesh::Impl {
+  std::unique_ptr<Store> store;
+  std::unique_ptr<ChunkCache> cache;
+  std::vector<std::unique_ptr<Chunk>> memory;
+  uint64_t n_vertices = 0, n_faces = 0, n_edges = 0, n_boundary_edges = 0;
+  // chunk -> its seam vertices sorted by global id (for finding a copy by global id)
+  mutable std::mutex index_mutex;
+  mutable std::unordered_map<uint32_t, std::vector<std::pair<uint64_t, uint32_t>>> by_global;
+};
+
+ChunkedMesh::ChunkedMesh(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+ChunkedMesh::ChunkedMesh(ChunkedMesh&&) noexcept = default;
+ChunkedMesh& ChunkedMesh::operator=(ChunkedMesh&&) noexcept = default;
+ChunkedMesh::~ChunkedMesh() = default;
+
+ChunkedMesh ChunkedMesh::open(const std::string& store_path, uint64_t budget) {
+  auto impl = std::make_unique<Impl>();
+  impl->store = std::make_unique<Store>(Store::open(store_path));
+  impl->cache = std::make_unique<ChunkCache>(*impl->store, budget);
+  const Manifest& m = impl->store->manifest();
+  impl->n_vertices = m.vertices;
+  impl->n_faces = m.faces;
+  impl->n_edges = m.edges;
+  impl->n_boundary_edges = m.boundary_edges;
+  return ChunkedMesh(std::move(impl));
+}
+
+ChunkedMesh ChunkedMesh::from_mesh(const HalfedgeMesh& mesh) {
+  auto impl = std::make_unique<Impl>();
+  auto c = std::make_unique<Chunk>(0);
+  c->mesh = mesh;
+  if (c->mesh.has_garbage()) c->mesh.garbage_collection();
+  c->global_ids.resize(c->mesh.vertices_size());
+  for (uint32_t i = 0; i < c->global_ids.size(); ++i) c->global_ids[i] = i;
+  impl->n_vertices = c->mesh.n_vertices();
+  impl->n_faces = c->mesh.n_faces();
+  impl->n_edges = c->mesh.n_edges();
+  for (Edge e : c->mesh.edges()) impl->n_boundary_edges += c->mesh.is_boundary(e);
+  impl->memory.push_back(std::move(c));
+  return ChunkedMesh(std::move(impl));
+}
+
+ChunkedMesh ChunkedMesh::load(const std::string& file, const ReadOptions& options) {
+  LoadResult r = load_mesh(file, options);
+  ChunkedMesh m = from_mesh(r.mesh);
+  // Copies made by a non-manifold split get ids beyond the file's vertices.
+  auto& c = *m.impl_->memory[0];
+  for (uint32_t i = static_cast<uint32_t>(r.build.input_vertices); i < c.global_ids.size(); ++i)
+    c.global_ids[i] = local_global_id(0, i);
+  return m;
+}
+
+size_t ChunkedMesh::n_chunks() const {
+  return impl_->store ? impl_->store->manifest().chunks.size() : impl_->memory.size();
+}
+uint64_t ChunkedMesh::n_vertices() const {
+  return impl_->n_vertices;
+}
+uint64_t ChunkedMesh::n_faces() const {
+  return impl_->n_faces;
+}
+uint64_t ChunkedMesh::n_edges() const {
+  return impl_->n_edges;
+}
+uint64_t ChunkedMesh::n_boundary_edges() const {
+  return impl_->n_boundary_edges;
+}
+bool ChunkedMesh::is_store() const {
+  return impl_->store != nullptr;
+}
+const Manifest* ChunkedMesh::manifest() const {
+  return impl_->store ? &impl_->store->manifest() : nullptr;
+}
+ChunkCache* ChunkedMesh::cache() {
+  return impl_->cache.get();
+}
+
+Chunk& ChunkedMesh::Pin::mutable_chunk() {
+  if (memory_) return *memory_;
+  return pin_.mutable_chunk();
+}
+
+ChunkedMesh::Pin ChunkedMesh::pin(uint32_t chunk) const {
+  Pin p;
+  if (impl_->cache) {
+    p.pin_ = impl_->cache->pin(chunk);
+    p.chunk_ = &*p.pin_;
+  } else {
+    if (chunk >= impl_->memory.size())
+      throw InvalidArgument("chunk " + std::to_string(chunk) + " does not exist");
+    p.memory_ = impl_->memory[chunk].get();
+    p.chunk_ = p.memory_;
+  }
+  return p;
+}
+
+namespace {
+int chunk_concurrency(const ChunkedMesh& m, ChunkCache* cache) {
+  const int hw = std::max(1u, std::thread::hardware_concurrency());
+  if (!cache || !m.manifest() || m.manifest()->chunks.empty()) return hw;
+  uint64_t biggest = 1;
+  for (auto& c : m.manifest()->chunks) biggest = std::max<uint64_t>(biggest, c.raw_bytes);
+  // Decoded chunks take about twice their raw section bytes.
+  return static_cast<int>(std::clamp<uint64_t>(cache->budget() / (2 * biggest), 1, hw));
+}
+}  // namespace
+
+void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
+                                 const ProgressFn& progress) const {
+  const uint32_t n = static_cast<uint32_t>(n_chunks());
+  std::atomic<uint32_t> done{0};
+  std::atomic<bool> cancel{false};
+  std::mutex pm;
+  tbb::task_arena arena(chunk_concurrency(*this, impl_->cache.get()));
+  arena.execute([&] {
+    tbb::parallel_for(uint32_t(0), n, [&](uint32_t c) {
+      if (cancel) return;
+      Pin p = pin(c);
+      fn(*p);
+      const uint32_t d = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(pm);
+        if (!progress(double(d) / n)) cancel = true;
+      }
+    });
+  });
+  if (cancel) throw Cancelled();
+}
+
+void ChunkedMesh::for_each_chunk_mut(const std::function<void(Chunk&)>& fn,
+                                     const ProgressFn& progress) {
+  const uint32_t n = static_cast<uint32_t>(n_chunks());
+  std::atomic<uint32_t> done{0};
+  std::atomic<bool> cancel{false};
+  std::mutex pm;
+  tbb::task_arena arena(chunk_concurrency(*this, impl_->cache.get()));
+  arena.execute([&] {
+    tbb::parallel_for(uint32_t(0), n, [&](uint32_t c) {
+      if (cancel) return;
+      Pin p = pin(c);
+      fn(p.mutable_chunk());
+      const uint32_t d = ++done;
+      if (progress) {
+        std::lock_guard<std::mutex> lock(pm);
+        if (!progress(double(d) / n)) cancel = true;
+      }
+    });
+  });
+  if (cancel) throw Cancelled();
+}
+
+void ChunkedMesh::commit() {
+  if (!impl_->store) throw InvalidArgument("commit: this mesh is not backed by a store");
+  impl_->cache->flush();
+  impl_->store->commit();
+}
+
+// ------------------------------------------------------------------ traversal
+
+namespace {
+/// Local index of the copy of global vertex `g` in `chunk`, or invalid.
+uint32_t find_copy(const Chunk& chunk, const std::vector<std::pair<uint64_t, uint32_t>>& sorted,
+                   uint64_t g) {
+  (void)chunk;
+  auto it = std::lower_bound(sorted.begin(), sorted.end(), std::make_pair(g, uint32_t(0)));
+  return (it != sorted.end() && it->first == g) ? it->second : Handle::kInvalidIndex;
+}
+}  // namespace
+
+Vertex ChunkedMesh::canonical(Vertex v) const {
+  Pin p = pin(v.chunk());
+  const int64_t s = p->seams.find_vertex(v.idx());
+  if (s < 0) return v;
+  const uint32_t owner = p->seams.vertex_owner[s];
+  if (owner == v.chunk()) return v;
+  const uint64_t g = p->seams.vertex_global[s];
+  Pin o = pin(owner);
+  std::vector<std::pair<uint64_t, uint32_t>>* sorted;
+  {
+    std::lock_guard<std::mutex> lock(impl_->index_mutex);
+    auto it = impl_->by_global.find(owner);
+    if (it == impl_->by_global.end()) {
+      std::vector<std::pair<uint64_t, uint32_t>> v2;
+      for (size_t i = 0; i < o->seams.n_seam_vertices(); ++i)
+        v2.emplace_back(o->seams.vertex_global[i], o->seams.vertex_local[i]);
+      std::sort(v2.begin(), v2.end());
+      it = impl_->by_global.emplace(owner, std::move(v2)).first;
+    }
+    sorted = &it->second;
+  }
+  const uint32_t l = find_copy(*o, *sorted, g);
+  if (l == Handle::kInvalidIndex)
+    throw CorruptError(impl_->store ? impl_->store->path() : "", owner, "seams",
+                       "owner has no copy of global vertex " + std::to_string(g));
+  return Vertex(owner, l);
+}
+
+uint64_t ChunkedMesh::global_id(Vertex v) const {
+  return pin(v.chunk())->global_ids[v.idx()];
+}
+
+Vec3 ChunkedMesh::position(Vertex v) const {
+  return pin(v.chunk())->mesh.position(v);
+}
+
+Halfedge ChunkedMesh::next_halfedge(Halfedge h) const {
+  return pin(h.chunk())->mesh.next_halfedge(h);
+}
+Halfedge ChunkedMesh::prev_halfedge(Halfedge h) const {
+  return pin(h.chunk())->mesh.prev_halfedge(h);
+}
+
+Halfedge ChunkedMesh::opposite_halfedge(Halfedge h) const {
+  Pin p = pin(h.chunk());
+  const Halfedge o = p->mesh.opposite_halfedge(h);
+  if (!p->mesh.is_boundary(o)) return o;
+  const int64_t b = p->seams.find_border(o.idx());
+  if (b < 0) return o;
+  return Halfedge(p->seams.twin_chunk[b], p->seams.twin_halfedge[b]);
+}
+
+Vertex ChunkedMesh::to_vertex(Halfedge h) const {
+  return canonical(pin(h.chunk())->mesh.to_vertex(h));
+}
+Vertex ChunkedMesh::from_vertex(Halfedge h) const {
+  return canonical(pin(h.chunk())->mesh.from_vertex(h));
+}
+Face ChunkedMesh::face(Halfedge h) const {
+  return pin(h.chunk())->mesh.face(h);
+}
+Halfedge ChunkedMesh::halfedge(Face f) const {
+  return pin(f.chunk())->mesh.halfedge(f);
+}
+
+Halfedge ChunkedMesh::halfedge(Vertex v) const {
+  v = canonical(v);
+  Pin p = pin(v.chunk());
+  const HalfedgeMesh& m = p->mesh;
+  Halfedge any;
+  for (Halfedge h : m.halfedges(v)) {
+    if (m.is_boundary(h)) {
+      if (p->seams.find_border(h.idx()) < 0) return h;  // true boundary
+    } else if (!any.is_valid()) {
+      any = h;
+    }
+  }
+  return any;
+}
+
+std::vector<Vertex> ChunkedMesh::vertices(Face f) const {
+  std::vector<Vertex> out;
+  Pin p = pin(f.chunk());
+  for (Vertex v : p->mesh.vertices(f)) out.push_back(canonical(v));
+  return out;
+}
+
+namespace {
+/// Calls fn(chunk, local vertex) for every copy of canonical vertex `v`.
+template <class Fn>
+void for_each_copy(const ChunkedMesh& m, Vertex v, Fn&& fn) {
+  auto p = m.pin(v.chunk());
+  fn(*p, v);
+  const int64_t s = p->seams.find_vertex(v.idx());
+  if (s < 0) return;
+  const uint64_t g = p->seams.vertex_global[s];
+  for (uint32_t k = p->seams.copy_offsets[s]; k < p->seams.copy_offsets[s + 1]; ++k) {
+    const uint32_t c = p->seams.copy_chunks[k];
+    auto q = m.pin(c);
+    for (size_t i = 0; i < q->seams.n_seam_vertices(); ++i)
+      if (q->seams.vertex_global[i] == g) {
+        fn(*q, Vertex(c, q->seams.vertex_local[i]));
+        break;
+      }
+  }
+}
+}  // namespace
+
+std::vector<Vertex> ChunkedMesh::vertices(Vertex v) const {
+  v = canonical(v);
+  std::vector<Vertex> out;
+  for_each_copy(*this, v, [&](const Chunk& c, Vertex local) {
+    for (Vertex w : c.mesh.vertices(local)) out.push_back(canonical(w));
+  });
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+std::vector<Face> ChunkedMesh::faces(Vertex v) const {
+  v = canonical(v);
+  std::vector<Face> out;
+  for_each_copy(*this, v, [&](const Chunk& c, Vertex local) {
+    for (Face f : c.mesh.faces(local)) out.push_back(f);
+  });
+  return out;
+}
+
+bool ChunkedMesh::is_boundary(Vertex v) const {
+  v = canonical(v);
+  bool boundary = false;
+  for_each_copy(*this, v, [&](const Chunk& c, Vertex local) {
+    if (c.mesh.is_isolated(local)) boundary = true;
+    for (Halfedge h : c.mesh.halfedges(local))
+      if (c.mesh.is_boundary(h) && c.seams.find_border(h.idx()) < 0) boundary = true;
+  });
+  return boundary;
+}
+
+bool ChunkedMesh::is_boundary(Halfedge h) const {
+  Pin p = pin(h.chunk());
+  return p->mesh.is_boundary(h) && p->seams.find_border(h.idx()) < 0;
+}
+
+bool ChunkedMesh::is_boundary(Face f) const {
+  Pin p = pin(f.chunk());
+  for (Halfedge h : p->mesh.halfedges(f))
+    if (is_boundary(opposite_halfedge(h))) return true;
+  return false;
+}
+
+void ChunkedMesh::for_each_vertex(const std::function<void(Vertex)>& fn) const {
+  for (uint32_t c = 0; c < n_chunks(); ++c) {
+    Pin p = pin(c);
+    for (Vertex v : p->mesh.vertices())
+      if (p->owns(v)) fn(v);
+  }
+}
+
+void ChunkedMesh::for_each_face(const std::function<void(Face)>& fn) const {
+  for (uint32_t c = 0; c < n_chunks(); ++c) {
+    Pin p = pin(c);
+    for (Face f : p->mesh.faces()) fn(f);
+  }
+}
+
+}  // namespace meshpipe

@@ -1,0 +1,109 @@
+// ChunkedMesh: one API over a mesh made of chunks, whether a store of thousands of chunks paged
+// under a memory budget, or a small mesh held in memory as a single chunk.
+//
+// Handles are (chunk, local index). Each vertex has one canonical handle, its owner copy's:
+// every call returns canonical vertex handles, and iteration visits each vertex once. Faces
+// live in one chunk only. Halfedges of faces are canonical; a chunk border halfedge (local
+// boundary halfedge on a seam) is never returned: opposite_halfedge() crosses the seam to the
+// neighbour's face halfedge instead. is_boundary() reports true mesh boundary only.
+#pragma once
+
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/halfedge_mesh.h"
+#include "ooc/chunk.h"
+#include "ooc/chunk_cache.h"
+#include "ooc/manifest.h"
+
+namespace meshpipe {
+
+class ChunkedMesh {
+ public:
+  /// Open a store, paging its chunks through a cache of `budget` bytes
+  /// (0 = default_memory_budget()).
+  static ChunkedMesh open(const std::string& store_path, uint64_t budget = 0);
+  /// Read a file (PLY, OBJ, STL) into memory as a single chunk.
+  static ChunkedMesh load(const std::string& file, const ReadOptions& options = {});
+  /// Wrap an in-memory mesh as a single chunk (copied).
+  static ChunkedMesh from_mesh(const HalfedgeMesh& mesh);
+
+  ChunkedMesh(ChunkedMesh&&) noexcept;
+  ChunkedMesh& operator=(ChunkedMesh&&) noexcept;
+  ~ChunkedMesh();
+
+  // ---------------------------------------------------------------- counts
+  size_t n_chunks() const;
+  uint64_t n_vertices() const;  ///< distinct vertices
+  uint64_t n_faces() const;
+  uint64_t n_edges() const;  ///< distinct edges
+  uint64_t n_boundary_edges() const;
+  bool is_store() const;             ///< backed by a store (else in memory)
+  const Manifest* manifest() const;  ///< null for an in-memory mesh
+  ChunkCache* cache();               ///< null for an in-memory mesh
+
+  // ---------------------------------------------------------------- chunks
+  /// A chunk held in memory while the Pin lives.
+  class Pin {
+   public:
+    Pin() = default;
+    const Chunk& operator*() const { return *chunk_; }
+    const Chunk* operator->() const { return chunk_; }
+    /// Mutable access (marks a stored chunk dirty).
+    Chunk& mutable_chunk();
+
+   private:
+    friend class ChunkedMesh;
+    ChunkCache::Pin pin_;
+    const Chunk* chunk_ = nullptr;
+    Chunk* memory_ = nullptr;  // set for an in-memory chunk
+  };
+  Pin pin(uint32_t chunk) const;
+
+  /// Run `fn` on every chunk in parallel (TBB), as many at once as the budget allows.
+  /// @param progress  fraction of chunks done; false cancels (throws Cancelled)
+  void for_each_chunk(const std::function<void(const Chunk&)>& fn,
+                      const ProgressFn& progress = {}) const;
+  /// Same, with write access (chunks are marked dirty).
+  void for_each_chunk_mut(const std::function<void(Chunk&)>& fn, const ProgressFn& progress = {});
+
+  /// Write dirty chunks back and publish a new generation (stores only).
+  void commit();
+
+  // ---------------------------------------------------------------- traversal
+  /// The canonical handle of a vertex copy.
+  Vertex canonical(Vertex v) const;
+  uint64_t global_id(Vertex v) const;
+  Vec3 position(Vertex v) const;
+  Halfedge next_halfedge(Halfedge h) const;
+  Halfedge prev_halfedge(Halfedge h) const;
+  /// Across seams: the neighbour chunk's face halfedge when `h` lies on a chunk border.
+  Halfedge opposite_halfedge(Halfedge h) const;
+  Vertex from_vertex(Halfedge h) const;
+  Vertex to_vertex(Halfedge h) const;
+  Face face(Halfedge h) const;
+  Halfedge halfedge(Face f) const;
+  /// An outgoing halfedge of the canonical copy (a true boundary one if there is one).
+  Halfedge halfedge(Vertex v) const;
+  std::vector<Vertex> vertices(Face f) const;
+  /// Neighbour vertices, over all copies of `v` (each once).
+  std::vector<Vertex> vertices(Vertex v) const;
+  /// Faces around `v`, over all copies.
+  std::vector<Face> faces(Vertex v) const;
+  bool is_boundary(Vertex v) const;
+  bool is_boundary(Halfedge h) const;
+  bool is_boundary(Face f) const;
+
+  /// Every canonical vertex / every face, chunk by chunk (loads chunks one after the other).
+  void for_each_vertex(const std::function<void(Vertex)>& fn) const;
+  void for_each_face(const std::function<void(Face)>& fn) const;
+
+ private:
+  struct Impl;
+  explicit ChunkedMesh(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace meshpipe

@@ -1,0 +1,87 @@
+// The manifest of a store (manifest.json): what the store holds and where, for one
+// generation. Only the manifest says which chunk files are live.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/handles.h"
+#include "core/mesh_stream.h"
+#include "core/properties.h"
+#include "core/types.h"
+
+namespace meshpipe {
+
+/// Version of the store format this build writes and reads. A reader rejects a newer one.
+constexpr int kStoreFormatVersion = 1;
+
+/// One chunk as the manifest knows it.
+struct ChunkInfo {
+  uint32_t id = 0;
+  std::string file;         ///< path relative to the store directory, e.g. "chunks/c000012_g3.bin"
+  uint64_t file_bytes = 0;  ///< size of the file on disk
+  uint64_t raw_bytes = 0;   ///< size of its sections before compression
+  uint64_t checksum = 0;    ///< xxHash64 of the whole file
+  BBox bounds;              ///< of the chunk's vertices
+  uint64_t vertices = 0;    ///< local vertices (seam copies included)
+  uint64_t owned_vertices = 0;
+  uint64_t faces = 0;
+  uint64_t edges = 0;           ///< local edges (border edges included)
+  uint64_t owned_edges = 0;     ///< edges counted here (a border edge counts in the lower chunk id)
+  uint64_t boundary_edges = 0;  ///< true mesh boundary edges
+  uint64_t seam_vertices = 0;
+  uint64_t border_halfedges = 0;
+};
+
+/// Schema of one user property stored with the chunks.
+struct PropertySchema {
+  ElementKind kind = ElementKind::Vertex;
+  std::string name;
+  PropertyType type = PropertyType::Float;
+};
+
+/// Node of the spatial partition (kd-tree over face centroids). Inner nodes split `axis` at
+/// `split` (left: coordinate < split); leaves have `chunk` >= 0.
+struct PartitionNode {
+  int axis = -1;
+  double split = 0;
+  int32_t left = -1, right = -1;
+  int32_t chunk = -1;
+};
+
+/// Everything in manifest.json.
+struct Manifest {
+  int format_version = kStoreFormatVersion;
+  uint64_t generation = 0;
+  Precision precision = Precision::Float32;
+  BBox bbox;
+  uint64_t vertices = 0;  ///< distinct vertices (each seam vertex once)
+  uint64_t faces = 0;
+  uint64_t edges = 0;  ///< distinct edges
+  uint64_t boundary_edges = 0;
+  uint64_t seam_vertices = 0;  ///< distinct seam vertices
+  FileMetadata source;         ///< what the imported file carried (comments, layouts...)
+  std::map<std::string, uint64_t> import_report;  ///< counts of the file as imported
+  std::vector<PartitionNode> partition;
+  std::vector<ChunkInfo> chunks;  ///< indexed by chunk id
+  std::vector<PropertySchema> properties;
+  std::vector<std::string> selections;  ///< names of saved selections (later issue)
+};
+
+/// Serialize to JSON text.
+std::string manifest_to_json(const Manifest& m);
+/// Parse JSON text.
+/// @param where  file name for messages
+/// @throws FormatError naming `where` and what is wrong (bad JSON, missing key, newer version)
+Manifest manifest_from_json(const std::string& text, const std::string& where);
+
+/// FileMetadata alone as JSON text (the same object as the manifest's "source").
+std::string file_metadata_to_json(const FileMetadata& m);
+/// Parse what file_metadata_to_json() wrote.
+/// @param where  file name for messages
+/// @throws FormatError naming `where` and the bad or missing key
+FileMetadata file_metadata_from_json(const std::string& text, const std::string& where);
+
+}  // namespace meshpipe
