@@ -7,10 +7,7 @@ foreach(part core ooc ops tools)
   file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/*.cpp)
   if(TEST_SOURCES)
     add_executable(test_${part} ${TEST_SOURCES})
-    if(part STREQUAL "tools")
-      target_link_libraries(test_${part} PRIVATE meshpipe_tools)
-    endif()
-    target_link_libraries(test_${part} PRIVATE meshpipe_ops GTest::gtest GTest::gtest_main)
+    target_link_libraries(test_${part} PRIVATE meshpipe_tools GTest::gtest GTest::gtest_main)
     target_include_directories(test_${part} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
     target_compile_definitions(test_${part} PRIVATE
       MESHPIPE_SHARED_DATA="${MESHPIPE_SHARED_DATA}"
