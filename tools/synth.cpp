@@ -307,24 +307,25 @@ struct Layer {
 /// The part of a lattice evaluation that depends on one coordinate only, precomputed per grid
 /// column and per grid row (the parameter warp is separable).
 struct AxisTerm {
-  uint64_t h0, h1;  ///< lattice hash contributions of the two surrounding lattice lines
+  uint32_t h0, h1;  ///< hashes of the two surrounding lattice lines, in [0, kTableSize)
   double d, f;      ///< fractional position within the lattice cell and its fade
 };
 
-// 16 unit gradient directions.
+constexpr uint32_t kTableSize = 4096;
+
+/// Gradients of the lattice: a seeded table of 4096 directions (out of 16 unit vectors),
+/// looked up at (hash(column) + hash(row)) mod 4096 as in Perlin's permutation scheme.
 struct Gradients {
   double x[16], y[16];
-  Gradients() {
+  uint8_t table[kTableSize];
+  explicit Gradients(uint64_t key) {
     for (int k = 0; k < 16; ++k) {
       x[k] = std::cos((k + 0.5) * 2 * kPi / 16);
       y[k] = std::sin((k + 0.5) * 2 * kPi / 16);
     }
+    for (uint32_t k = 0; k < kTableSize; ++k) table[k] = uint8_t(mix64(key ^ k) >> 60);
   }
 };
-const Gradients& gradients() {
-  static const Gradients g;
-  return g;
-}
 
 inline double fade(double t) {
   return t * t * t * (t * (t * 6.0 - 15.0) + 10.0);
@@ -337,13 +338,15 @@ AxisTerm axis_term(double s, uint64_t period, uint64_t mult, uint64_t key) {
   if (c0 < 0) c0 += int64_t(period);
   const int64_t c1 = c0 + 1 == int64_t(period) ? 0 : c0 + 1;
   const double d = x - fl;
-  return {uint64_t(c0) * mult + key, uint64_t(c1) * mult + key, d, fade(d)};
+  return {uint32_t(mix64(uint64_t(c0) * mult + key) % kTableSize),
+          uint32_t(mix64(uint64_t(c1) * mult + key) % kTableSize), d, fade(d)};
 }
 
 /// Periodic gradient noise from the precomputed column and row terms, about [-1, 1].
 inline double lattice_noise(const AxisTerm& X, const AxisTerm& Y, const Gradients& g) {
-  const uint64_t h00 = mix64(X.h0 ^ Y.h0) >> 60, h10 = mix64(X.h1 ^ Y.h0) >> 60;
-  const uint64_t h01 = mix64(X.h0 ^ Y.h1) >> 60, h11 = mix64(X.h1 ^ Y.h1) >> 60;
+  constexpr uint32_t mask = kTableSize - 1;
+  const unsigned h00 = g.table[(X.h0 + Y.h0) & mask], h10 = g.table[(X.h1 + Y.h0) & mask];
+  const unsigned h01 = g.table[(X.h0 + Y.h1) & mask], h11 = g.table[(X.h1 + Y.h1) & mask];
   const double dx = X.d, dy = Y.d;
   const double n00 = g.x[h00] * dx + g.y[h00] * dy;
   const double n10 = g.x[h10] * (dx - 1.0) + g.y[h10] * dy;
@@ -390,7 +393,12 @@ inline double to_float(double x) {
 class Shape {
  public:
   Shape(const SynthOptions& o, const Layout& l)
-      : closed_(l.closed), cols_(l.cols), rows_(l.rows), vcols_(l.vcols), vrows_(l.vrows) {
+      : gradients_(key_of(o.seed, kNoiseLayer)),
+        closed_(l.closed),
+        cols_(l.cols),
+        rows_(l.rows),
+        vcols_(l.vcols),
+        vrows_(l.vrows) {
     const uint64_t seed = o.seed;
     // Noise layers. Base lattice periods roughly follow the aspect of the parameter domain.
     uint64_t bu, bv;
@@ -405,14 +413,16 @@ class Shape {
     // Octaves down to a few grid cells per noise cell, at most 7.
     const double cells_per_lattice = double(cols_) / double(bu);
     const int octaves =
-        std::clamp(int(std::ceil(std::log2(std::max(1.0, cells_per_lattice / 6.0)))), 3, 7);
+        std::clamp(int(std::ceil(std::log2(std::max(1.0, cells_per_lattice / 6.0)))), 1, 7);
     uint64_t layer_id = 0;
     auto add = [&](Layer::Kind kind, uint64_t pu, uint64_t pv, double a) {
       layers_.push_back({kind, pu, pv, a, key_of(seed, kNoiseLayer + 16 * (++layer_id))});
     };
     for (int k = 0; k < octaves; ++k) add(Layer::kFbm, bu << k, bv << k, amp * std::ldexp(1.0, -k));
     add(Layer::kRidge, bu * 2, bv * 2, closed_ ? 0.045 : 0.09);
-    add(Layer::kRidge, bu * 4, bv * 4, closed_ ? 0.02 : 0.035);
+    // Finer ridges only where the grid resolves them (small meshes would turn them to spikes).
+    if (double(cols_) >= 32.0 * double(bu))
+      add(Layer::kRidge, bu * 4, bv * 4, closed_ ? 0.02 : 0.035);
     add(Layer::kCrease, bu * 3, bv * 3, closed_ ? 0.05 : 0.04);
     nl_ = layers_.size();
 
@@ -467,7 +477,8 @@ class Shape {
     row.j = j;
     row.terms.resize(nl_);
     row.t = tv_[j];
-    for (size_t k = 0; k < nl_; ++k) row.terms[k] = axis_term(row.t, layers_[k].pv, kLatticeY, 0);
+    for (size_t k = 0; k < nl_; ++k)
+      row.terms[k] = axis_term(row.t, layers_[k].pv, kLatticeY, layers_[k].key ^ kLatticeX);
     if (closed_) {
       row.c = std::cos(2 * kPi * row.t);
       row.s = std::sin(2 * kPi * row.t);
@@ -483,7 +494,7 @@ class Shape {
 
   /// Position before sliver moves, rounded to float.
   void base_position(uint64_t i, const Row& row, double* p) const {
-    const Gradients& g = gradients();
+    const Gradients& g = gradients_;
     const AxisTerm* X = &col_terms_[i * nl_];
     double d = 0.0;
     for (size_t k = 0; k < nl_; ++k) {
@@ -574,6 +585,7 @@ class Shape {
 
  private:
   static constexpr double kMajor = 1.0, kMinor = 0.42;
+  Gradients gradients_;
   bool closed_;
   uint64_t cols_, rows_, vcols_, vrows_;
   std::vector<Layer> layers_;
