@@ -1147,10 +1147,15 @@ class PlyReader {
     return line;
   }
 
-  double ascii_value(std::string_view tok, ScalarType type, const PlyElement& el, uint64_t index,
-                     const std::string& what) const {
+  /// Parse an ascii value; `kind` ("property", "the count of list", "list") and `prop` name it
+  /// in messages.
+  inline double ascii_value(std::string_view tok, ScalarType type, const PlyElement& el,
+                            uint64_t index, const char* kind, const PlyProperty& prop) const {
     double v = 0.0;
-    switch (parse_number(tok, type, &v)) {
+    const ParseResult r = parse_number(tok, type, &v);
+    if (r == ParseResult::kOk) return v;
+    const std::string what = std::string(kind) + " '" + prop.name + "'";
+    switch (r) {
       case ParseResult::kOk:
         return v;
       case ParseResult::kNotANumber:
@@ -1183,20 +1188,17 @@ class PlyReader {
       if (!prop.list) {
         const std::string_view t = token(prop);
         if (kind != Role::kIgnore) {
-          roles[i].store(slot,
-                         ascii_value(t, prop.type, el, index, "property '" + prop.name + "'"));
+          roles[i].store(slot, ascii_value(t, prop.type, el, index, "property", prop));
         }
         continue;
       }
       const std::string_view ct = token(prop);
       const int64_t count = list_count(
-          ascii_value(ct, prop.count_type, el, index, "the count of list '" + prop.name + "'"), el,
-          index, line_);
+          ascii_value(ct, prop.count_type, el, index, "the count of list", prop), el, index, line_);
       for (int64_t k = 0; k < count; ++k) {
         const std::string_view t = token(prop);
         if (kind != Role::kIndexList) continue;
-        const int64_t v =
-            index_value(ascii_value(t, prop.type, el, index, "list '" + prop.name + "'"));
+        const int64_t v = index_value(ascii_value(t, prop.type, el, index, "list", prop));
         if (M == kFaceMode) {
           push_index(v, index, line_, ok);
         } else {

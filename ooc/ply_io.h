@@ -11,6 +11,9 @@
 //   - element `vertex` (scalar x, y, z required), element `face` (list `vertex_indices` or
 //     `vertex_index`), element `tristrips` (list `vertex_indices`, -1 restarts a strip);
 //     every other element is skipped.
+//   - ascii data: one element per line, blank lines ignored, "\r\n" accepted; values of
+//     integer properties may be written as 3.0 or 3e2; "nan" / "inf" are read (and then
+//     rejected as coordinates unless lenient).
 //
 // Attribute mapping (vertex and face scalar properties alike):
 //   nx ny nz                         -> "normal",   3 components

@@ -35,6 +35,10 @@ CollectingSink read_file(const std::string& path, const ReadOptions& options = {
   return sink;
 }
 
+bool contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
+
 /// The message of the FormatError reading `path` throws (fails the test if none).
 std::string format_error(const std::string& path, const ReadOptions& options = {}) {
   CollectingSink sink;
@@ -673,11 +677,51 @@ TEST(PlyRoundTrip, WriterHeaderLayout) {
             "property uchar green\nproperty uchar blue\nproperty int material\nend_header\n");
 }
 
-// ---------------------------------------------------------------------------- malformed input
-
-bool contains(const std::string& s, const std::string& part) {
-  return s.find(part) != std::string::npos;
+TEST(PlyRoundTrip, WriterBinaryBytesAreExact) {
+  for (bool big : {false, true}) {
+    for (bool with_face_attr : {false, true}) {
+      SCOPED_TRACE(std::string(big ? "big" : "little") + (with_face_attr ? " with" : " without") +
+                   " face attribute");
+      CollectingSink src;
+      src.header.precision = Precision::Float32;
+      src.header.metadata.vertex_attributes = {
+          spec("color", 3, ScalarType::UInt8, {"red", "green", "blue"}, 255)};
+      src.positions = {0.5, -1, 2, 3, 4, 5, 6, 7, 8.25};
+      src.vertex_attrs = {{1, 0, 128 / 255.0, 0, 1, 0, 0, 0, 1}};
+      src.faces = {{0, 1, 2}, {2, 1, 0, 1}};
+      if (with_face_attr) {
+        src.header.metadata.face_attributes = {
+            spec("quality", 1, ScalarType::Float64, {"quality"})};
+        src.face_attrs = {{0.125, -3}};
+      }
+      TempFile file("bytes.ply");
+      write_file(src, file.path(),
+                 {big ? PlyFormat::BinaryBigEndian : PlyFormat::BinaryLittleEndian});
+      Bytes b(big);
+      const uint8_t colors[3][3] = {{255, 0, 128}, {0, 255, 0}, {0, 0, 255}};
+      for (int v = 0; v < 3; ++v) {
+        for (int c = 0; c < 3; ++c) b.put(float(src.positions[3 * v + c]));
+        for (int c = 0; c < 3; ++c) b.put(colors[v][c]);
+      }
+      b.put(uint8_t(3)).put(int32_t(0)).put(int32_t(1)).put(int32_t(2));
+      if (with_face_attr) b.put(0.125);
+      b.put(uint8_t(4)).put(int32_t(2)).put(int32_t(1)).put(int32_t(0)).put(int32_t(1));
+      if (with_face_attr) b.put(-3.0);
+      const std::string expected =
+          std::string("ply\nformat ") + (big ? "binary_big_endian" : "binary_little_endian") +
+          " 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+          "property uchar red\nproperty uchar green\nproperty uchar blue\nelement face 2\n"
+          "property list uchar int vertex_indices\n" +
+          (with_face_attr ? "property double quality\n" : "") + "end_header\n" + b.data;
+      EXPECT_TRUE(file.read() == expected);
+      const CollectingSink back = read_file(file.path());
+      EXPECT_EQ(back.faces, src.faces);
+      EXPECT_EQ(back.positions, src.positions);
+    }
+  }
 }
+
+// ---------------------------------------------------------------------------- malformed input
 
 TEST(PlyErrors, BadMagic) {
   TempFile file("magic.ply");
@@ -917,6 +961,24 @@ TEST(PlyWrite, IndexOrFaceSizeNotFittingTheTypeIsRejected) {
   src.faces[1].clear();
   for (uint64_t i = 0; i < 256; ++i) src.faces[1].push_back(i);
   EXPECT_THROW(write_file(src, file.path()), InvalidArgument);
+}
+
+TEST(PlyWrite, IntegerColumnsRoundClampOrReject) {
+  CollectingSink src;
+  src.header.metadata.vertex_attributes = {
+      spec("color", 3, ScalarType::UInt8, {"red", "green", "blue"}, 255),
+      spec("id", 1, ScalarType::UInt32, {"id"}), spec("label", 1, ScalarType::Int16, {"label"})};
+  src.positions = {0, 0, 0};
+  src.vertex_attrs = {{1.5, -0.2, 0.5}, {-1}, {41.6}};
+  TempFile file("ints.ply");
+  write_file(src, file.path(), {PlyFormat::Ascii});
+  const std::string text = file.read();
+  // Colors are clamped to [0,255] after scaling; a negative uint is an int32 bit pattern.
+  EXPECT_TRUE(contains(text, "end_header\n0 0 0 255 0 128 4294967295 42\n")) << text;
+  src.vertex_attrs[2] = {40000};  // does not fit short
+  EXPECT_THROW(write_file(src, file.path(), {PlyFormat::BinaryLittleEndian}), InvalidArgument);
+  src.vertex_attrs[2] = {std::nan("")};
+  EXPECT_THROW(write_file(src, file.path(), {PlyFormat::Ascii}), InvalidArgument);
 }
 
 TEST(PlyWrite, WriteFailuresAreIoErrors) {
