@@ -56,6 +56,18 @@ struct BuildReport {
   uint64_t faces_added = 0;           ///< faces in the built mesh
 };
 
+/// The connectivity of a mesh as plain index arrays (Handle::kInvalidIndex means "none"), for
+/// storage and bulk transfer. Halfedge 2e and 2e+1 are the two halves of edge e.
+struct MeshConnectivity {
+  std::vector<uint32_t> vertex_halfedge;  ///< per vertex: one outgoing halfedge, or none
+  std::vector<uint32_t> halfedge_vertex;  ///< per halfedge: its to-vertex
+  std::vector<uint32_t> halfedge_next;    ///< per halfedge: next halfedge of its loop
+  /// per halfedge: previous halfedge; may be left empty on import (derived from next)
+  std::vector<uint32_t> halfedge_prev;
+  std::vector<uint32_t> halfedge_face;  ///< per halfedge: its face, or none (boundary)
+  std::vector<uint32_t> face_halfedge;  ///< per face: one of its halfedges
+};
+
 /// Result of HalfedgeMesh::check_topology(): empty `errors` means the structure is valid.
 struct TopologyCheck {
   std::vector<std::string> errors;  ///< at most 100, each naming the element
@@ -99,9 +111,13 @@ class HalfedgeMesh {
   /// @param indices  vertex indices, each < n_vertices()
   /// @param n_faces  number of faces
   /// @param face_source  if not null, receives for each built face its input face index
+  /// @param keep_fans    if not null, one flag per vertex: 1 = never split this vertex; its
+  ///                     fans stay joined in one vertex (a chunk's seam vertex whose fans meet
+  ///                     in a neighbouring chunk)
   /// @throws InvalidArgument if the mesh has faces already or an index is out of range
   BuildReport build_from_polygons(const uint64_t* offsets, const uint64_t* indices, size_t n_faces,
-                                  std::vector<uint64_t>* face_source = nullptr);
+                                  std::vector<uint64_t>* face_source = nullptr,
+                                  const std::vector<uint8_t>* keep_fans = nullptr);
 
   /// Reserve room for this many elements.
   void reserve(size_t n_vertices, size_t n_edges, size_t n_faces);
@@ -191,6 +207,10 @@ class HalfedgeMesh {
   Precision precision() const { return precision_; }
   void set_precision(Precision p) { precision_ = p; }
   BBox bounds() const;
+  /// Bytes the mesh holds in memory (all property arrays, connectivity included).
+  size_t memory_bytes() const {
+    return vprops_.bytes() + hprops_.bytes() + eprops_.bytes() + fprops_.bytes();
+  }
 
   // ---------------------------------------------------------------- iteration
   template <class H>
@@ -292,6 +312,21 @@ class HalfedgeMesh {
 
   /// Validate the whole halfedge structure; lists every broken invariant found (up to 100).
   TopologyCheck check_topology() const;
+
+  // ---------------------------------------------------------------- raw access (storage)
+  /// Copy the connectivity out as plain arrays (halfedge_prev filled too).
+  /// @throws InvalidArgument if the mesh has garbage (call garbage_collection() first)
+  MeshConnectivity export_connectivity() const;
+  /// Build the elements of an empty mesh from plain connectivity arrays: creates
+  /// vertex_halfedge.size() vertices (positions zero, to be filled through positions()),
+  /// halfedge_vertex.size() / 2 edges and face_halfedge.size() faces, none deleted. Every
+  /// property array already present is resized along. Checks that the arrays have matching
+  /// sizes, that every index is in range (or "none" where that is allowed) and that next/prev
+  /// are inverse permutations; it does not run the full check_topology().
+  /// @param c  the arrays; c.halfedge_prev may be empty, it is then derived from next
+  /// @throws InvalidArgument naming the array and element if a check fails, or if the mesh
+  ///         already has elements (it is left empty then)
+  void import_connectivity(const MeshConnectivity& c);
 
   // ---------------------------------------------------------------- properties
 #define MESHPIPE_PROPS(Kind, kind, container)                                            \

@@ -223,7 +223,8 @@ void MeshBuilder::end(const ReadStats& stats) {
   auto& I = *impl_;
   read_stats_ = stats;
   std::vector<uint64_t> source;
-  report_ = mesh_.build_from_polygons(I.offsets.data(), I.indices.data(), I.n_faces, &source);
+  report_ = mesh_.build_from_polygons(I.offsets.data(), I.indices.data(), I.n_faces, &source,
+                                      keep_fans_.empty() ? nullptr : &keep_fans_);
   const auto& md = I.header.metadata;
   for (size_t a = 0; a < I.fattr.size(); ++a) {
     auto p = add_attribute_property(mesh_.face_property_container(), md.face_attributes[a]);

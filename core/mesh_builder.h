@@ -32,6 +32,10 @@ class MeshBuilder : public MeshSink {
   void faces(const FaceBatch& batch) override;
   void end(const ReadStats& stats) override;
 
+  /// Vertices (by stream index) never to split even if their faces form several fans (see
+  /// HalfedgeMesh::build_from_polygons). Call before end().
+  void set_keep_fans(std::vector<uint8_t> flags) { keep_fans_ = std::move(flags); }
+
   /// Valid after end(): what the build counted and repaired.
   const BuildReport& report() const { return report_; }
   /// Valid after end(): what the reader counted.
@@ -41,6 +45,7 @@ class MeshBuilder : public MeshSink {
   struct Impl;
   std::unique_ptr<Impl> impl_;
   HalfedgeMesh& mesh_;
+  std::vector<uint8_t> keep_fans_;
   BuildReport report_;
   ReadStats read_stats_;
 };

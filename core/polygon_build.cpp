@@ -42,7 +42,8 @@ struct UnionFind {
 }  // namespace
 
 BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uint64_t* indices,
-                                              size_t n_faces, std::vector<uint64_t>* face_source) {
+                                              size_t n_faces, std::vector<uint64_t>* face_source,
+                                              const std::vector<uint8_t>* keep_fans) {
   if (faces_size() != 0 || edges_size() != 0)
     throw InvalidArgument("build_from_polygons: the mesh already has faces");
   if (has_garbage_) garbage_collection();
@@ -207,8 +208,13 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   std::unordered_map<uint32_t, uint32_t> extra;  // fan root -> new vertex
   std::vector<uint32_t> origin;                  // new vertex - nv0 -> original vertex
   std::vector<uint8_t> split(nv0, 0);
+  // Fan of each corner, kept for vertices that stay joined over several fans.
+  std::vector<uint32_t> fan_of;
+  if (keep_fans) fan_of.resize(H);
   for (uint32_t c = 0; c < H; ++c) {
     const uint32_t v = cv[c], root = fans.find(c);
+    if (keep_fans) fan_of[c] = root;
+    if (keep_fans && v < keep_fans->size() && (*keep_fans)[v]) continue;
     if (first_root[v] == kNone) {
       first_root[v] = root;
     } else if (first_root[v] != root) {
@@ -294,12 +300,38 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
       boundary_out[cv[cnext[c]]] = h ^ 1u;
     }
   }
+  // A vertex kept over several fans has one boundary halfedge in and out per fan: link the
+  // fans into one cycle (in of fan i -> out of fan i+1) so circulation visits them all.
+  std::unordered_map<uint32_t, std::vector<std::pair<uint32_t, uint32_t>>> multi_in, multi_out;
+  if (keep_fans) {
+    std::vector<uint32_t> n_out(nv, 0);
+    for (uint32_t c = 0; c < H; ++c)
+      if (twin[c] == kNone) ++n_out[cv[cnext[c]]];
+    for (uint32_t c = 0; c < H; ++c) {
+      if (twin[c] != kNone) continue;
+      if (n_out[cv[c]] > 1) multi_in[cv[c]].emplace_back(fan_of[c], hmap[c] ^ 1u);
+      const uint32_t u = cv[cnext[c]];
+      if (n_out[u] > 1) multi_out[u].emplace_back(fan_of[cnext[c]], hmap[c] ^ 1u);
+    }
+  }
   for (uint32_t c = 0; c < H; ++c) {
     if (twin[c] != kNone) continue;
+    if (!multi_in.empty() && multi_in.count(cv[c])) continue;
     const uint32_t b = hmap[c] ^ 1u;          // ends at u = cv[c]
     const uint32_t nb = boundary_out[cv[c]];  // the boundary halfedge leaving u
     hc[b].next = nb;
     hc[nb].prev = b;
+  }
+  for (auto& [u, ins] : multi_in) {
+    auto& outs = multi_out[u];
+    std::sort(ins.begin(), ins.end());
+    std::sort(outs.begin(), outs.end());
+    const size_t k = ins.size();
+    for (size_t i = 0; i < k && outs.size() == k; ++i) {
+      const uint32_t b = ins[i].second, nb = outs[(i + 1) % k].second;
+      hc[b].next = nb;
+      hc[nb].prev = b;
+    }
   }
   for (size_t v = 0; v < nv; ++v)
     if (boundary_out[v] != kNone) vc[v].halfedge = boundary_out[v];

@@ -550,6 +550,11 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         }
         mb.faces(fb);
       }
+      {
+        std::vector<uint8_t> keep(ids.size());
+        for (size_t i = 0; i < ids.size(); ++i) keep[i] = (lflag[i] & kMultiBit) ? 1 : 0;
+        mb.set_keep_fans(std::move(keep));
+      }
       mb.end(ReadStats{});
       HalfedgeMesh& m = chunk->mesh;
       chunk->global_ids.resize(m.vertices_size());

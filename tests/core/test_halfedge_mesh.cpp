@@ -425,3 +425,19 @@ TEST(BuildFromPolygons, MixedPolygonsClosedCube) {
   EXPECT_EQ(count_boundary_edges(m), 0u);
   for (Vertex v : m.vertices()) EXPECT_FALSE(m.is_boundary(v));
 }
+
+TEST(BuildFromPolygons, KeptVertexJoinsItsFans) {
+  // The bowtie again, with vertex 0 kept: one vertex with two fans, valid structure.
+  HalfedgeMesh m = with_vertices(5);
+  Soup s;
+  s.face({0, 1, 2});
+  s.face({0, 3, 4});
+  std::vector<uint8_t> keep{1, 0, 0, 0, 0};
+  BuildReport r = m.build_from_polygons(s.offsets.data(), s.indices.data(), s.n(), nullptr, &keep);
+  expect_valid(m);
+  EXPECT_EQ(r.vertices_added, 0u);
+  EXPECT_EQ(m.n_vertices(), 5u);
+  EXPECT_FALSE(m.is_manifold(m.vertex_handle(0)));
+  EXPECT_EQ(m.faces(m.vertex_handle(0)).size(), 2u);
+  EXPECT_EQ(m.valence(m.vertex_handle(0)), 4u);
+}
