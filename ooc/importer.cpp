@@ -24,6 +24,7 @@
 #include "core/memory.h"
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
+#include "ooc/chunk_codec.h"
 #include "ooc/mesh_io.h"
 #include "ooc/paged_file.h"
 #include "ooc/store.h"
@@ -326,6 +327,12 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     if (opt.progress && !opt.progress(std::min(1.0, f))) throw Cancelled();
   };
   bool created_store = false;
+  auto lap_start = std::chrono::steady_clock::now();
+  auto lap = [&](const char* name) {
+    const auto now = std::chrono::steady_clock::now();
+    rep.pass_seconds.emplace_back(name, std::chrono::duration<double>(now - lap_start).count());
+    lap_start = now;
+  };
   try {
     fs::create_directories(tmp);
     // ---------------------------------------------------------------- pass 1: spool
@@ -351,6 +358,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     const std::string vpath = tmp + "/vertices.bin", fpath = tmp + "/faces.bin";
     uint64_t temp_bytes = spool.vfile.bytes() + spool.ffile.bytes();
 
+    lap("spool");
     // ---------------------------------------------------------------- pass 2: sample, kd-tree
     auto centroid = [&](PagedFile& pos, const FaceRecord& f) {
       Eigen::Vector3d c = Eigen::Vector3d::Zero();
@@ -382,6 +390,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     }
     const uint32_t L = tree.leaves;
 
+    lap("sample");
     // ---------------------------------------------------------------- pass 3: route
     const std::string lpath = tmp + "/vertex_leaf.bin";
     const size_t block = std::clamp<size_t>(budget / 8 / L, 4096, 1 << 20);
@@ -436,6 +445,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     temp_bytes += buckets.bytes() + nv * 4;
     fs::remove(fpath);  // routed: the face spool is no longer needed
 
+    lap("route");
     // ---------------------------------------------------------------- pass 4: build chunks
     Store store = Store::create(store_path);
     created_store = true;
@@ -479,17 +489,36 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         at += ccomp * arity * 8;
       }
       data = std::vector<char>();
-      std::vector<uint64_t> ids(gidx);
-      ids.insert(ids.end(), isolated.begin(), isolated.end());
-      std::sort(ids.begin(), ids.end());
-      ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+      // Distinct vertex ids in ascending order, and each corner's local index. Ids of a chunk
+      // are usually close together: then a dense table over their range replaces sorting.
+      std::vector<uint64_t> ids;
+      std::vector<uint64_t> lidx(gidx.size());
+      uint64_t lo = ~uint64_t(0), hi = 0;
+      for (uint64_t g : gidx) lo = std::min(lo, g), hi = std::max(hi, g);
+      for (uint64_t g : isolated) lo = std::min(lo, g), hi = std::max(hi, g);
+      const size_t n_refs = gidx.size() + isolated.size();
+      if (n_refs > 0 && hi - lo < 16 * uint64_t(n_refs) + 1024) {
+        std::vector<uint32_t> dense(hi - lo + 1, 0);
+        for (uint64_t g : gidx) dense[g - lo] = 1;
+        for (uint64_t g : isolated) dense[g - lo] = 1;
+        for (uint64_t k = 0; k < dense.size(); ++k)
+          if (dense[k]) {
+            dense[k] = static_cast<uint32_t>(ids.size());
+            ids.push_back(lo + k);
+          }
+        for (size_t i = 0; i < gidx.size(); ++i) lidx[i] = dense[gidx[i] - lo];
+      } else {
+        ids = gidx;
+        ids.insert(ids.end(), isolated.begin(), isolated.end());
+        std::sort(ids.begin(), ids.end());
+        ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+        for (size_t i = 0; i < gidx.size(); ++i)
+          lidx[i] = std::lower_bound(ids.begin(), ids.end(), gidx[i]) - ids.begin();
+      }
       std::vector<char> vrec(ids.size() * rec);
       gather_records(vfd, vpath, ids, rec, vrec.data());
       std::vector<uint32_t> lflag(ids.size());
       gather_records(lfd, lpath, ids, 4, reinterpret_cast<char*>(lflag.data()));
-      std::vector<uint64_t> lidx(gidx.size());
-      for (size_t i = 0; i < gidx.size(); ++i)
-        lidx[i] = std::lower_bound(ids.begin(), ids.end(), gidx[i]) - ids.begin();
 
       auto chunk = std::make_unique<Chunk>(c);
       MeshBuilder mb(chunk->mesh);
@@ -589,6 +618,10 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     std::vector<LeafSummary> summaries(L);
     std::vector<std::unique_ptr<Chunk>> kept(L);
     std::atomic<uint64_t> kept_bytes{0}, done{0};
+    const std::string spill_path = tmp + "/spill.bin";
+    SeqWriter spill(spill_path);
+    std::mutex spill_mutex;
+    std::vector<std::pair<uint64_t, uint64_t>> spill_at(L, {0, 0});
     std::mutex progress_mutex;
     std::atomic<bool> cancel{false};
     auto tick = [&](double base, double span) {
@@ -604,12 +637,19 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         if (kept_bytes + b <= budget / 3) {
           kept_bytes += b;
           kept[c] = std::move(chunk);
+        } else {
+          // Spill the built chunk (encoded, compressed) instead of building it again later.
+          std::vector<uint8_t> bytes = encode_chunk(*chunk);
+          std::lock_guard<std::mutex> lock(spill_mutex);
+          spill_at[c] = {spill.bytes(), bytes.size()};
+          spill.write(bytes.data(), bytes.size());
         }
         tick(0.55, 0.2);
       });
     });
     if (cancel) throw Cancelled();
 
+    lap("build");
     // ---- match seams: vertex copies and border twins
     std::vector<std::tuple<uint64_t, uint32_t, uint32_t>> copies;  // global, chunk, local
     std::vector<BorderRecord> borders;
@@ -675,7 +715,16 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       t = {};
     }
 
+    lap("match");
     // ---- 4b: attach seam tables and write the chunks
+    spill.close();
+    temp_bytes += spill.bytes();
+    const int sfd = ::open(spill_path.c_str(), O_RDONLY);
+    if (sfd < 0) throw IoError(spill_path + ": cannot reopen");
+    struct Fd {
+      int fd;
+      ~Fd() { ::close(fd); }
+    } sfd_guard{sfd};
     Manifest& man = store.staged();
     man.chunks.resize(L);
     for (uint32_t c = 0; c < L; ++c) man.chunks[c].id = c;
@@ -686,7 +735,14 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     arena.execute([&] {
       tbb::parallel_for(uint32_t(0), L, [&](uint32_t c) {
         if (cancel) return;
-        std::unique_ptr<Chunk> chunk = kept[c] ? std::move(kept[c]) : build_leaf(c, nullptr);
+        std::unique_ptr<Chunk> chunk;
+        if (kept[c]) {
+          chunk = std::move(kept[c]);
+        } else {
+          std::vector<uint8_t> bytes(spill_at[c].second);
+          pread_all(sfd, spill_at[c].first, bytes.size(), bytes.data(), spill_path);
+          chunk = std::make_unique<Chunk>(decode_chunk(std::move(bytes), spill_path, c));
+        }
         chunk->seams = std::move(seams[c]);
         ChunkInfo info = store.write_chunk(*chunk);
         uint64_t own = 0;
@@ -751,6 +807,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       add(ElementKind::Edge, m, m.edge_properties(), m.edge_property_container());
       add(ElementKind::Face, m, m.face_properties(), m.face_property_container());
     }
+    lap("write");
     store.commit();
     rep.temp_bytes = temp_bytes;
     fs::remove_all(tmp);

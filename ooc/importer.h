@@ -12,6 +12,8 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "core/mesh_stream.h"
 
@@ -54,6 +56,8 @@ struct ImportReport {
   uint64_t raw_bytes = 0;          ///< their sections before compression
   uint64_t temp_bytes = 0;         ///< largest temporary space used
   ReadStats read;
+  /// Wall time of each pass: spool, sample, route, build, match, write.
+  std::vector<std::pair<std::string, double>> pass_seconds;
   double seconds = 0;
   uint64_t peak_rss_bytes = 0;
 };

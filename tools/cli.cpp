@@ -147,7 +147,7 @@ int cmd_info(int argc, char** argv) {
 }
 
 int cmd_import(int argc, char** argv) {
-  Args a = parse(argc, argv, 2, {"memory", "chunk-faces", "tmp"}, {"lenient"});
+  Args a = parse(argc, argv, 2, {"memory", "chunk-faces", "tmp"}, {"lenient", "stats"});
   if (a.positional.size() != 2) throw UsageError("import takes FILE and STORE");
   ImportOptions o;
   o.memory_budget = memory_option(a);
@@ -178,6 +178,11 @@ int cmd_import(int argc, char** argv) {
     std::printf("  skipped (lenient): %llu faces, %llu bad vertices\n",
                 (unsigned long long)r.read.skipped_faces,
                 (unsigned long long)r.read.skipped_vertices);
+  if (a.options.count("stats")) {
+    std::printf("  passes:");
+    for (auto& [name, secs] : r.pass_seconds) std::printf(" %s %.2f s", name.c_str(), secs);
+    std::printf("; temporary space %.1f MiB\n", r.temp_bytes / 1048576.0);
+  }
   return 0;
 }
 
