@@ -1,0 +1,94 @@
+"""MeshPipe: huge 3D-scanned meshes from Python.
+
+The classes and functions come from the compiled extension ``meshpipe._meshpipe``:
+
+* ``Vec2``, ``Vec3``, ``Vec4`` -- double vectors; a tuple, list or numpy array of the right
+  length is accepted wherever one is expected. ``distance(a, b)``. ``BBox``.
+* ``Vertex``, ``Halfedge``, ``Edge``, ``Face`` -- element handles (``Vertex(12).idx() == 12``).
+* ``Mesh`` -- the halfedge mesh: ``add_vertex``/``add_triangle``/``add_quad``/``add_face``,
+  traversal (``next_halfedge``, ``opposite_halfedge``, ``from_vertex``, ``to_vertex``,
+  ``edge``, ``halfedge``, ...), iterators (``mesh.vertices()``, ``mesh.vertices(f)``,
+  ``mesh.faces(v)``, ...), numpy views (``points()``, ``Property.array()``), deletion,
+  ``garbage_collection()``, ``check_topology()``, and typed properties for every element kind
+  (vertex/halfedge/edge/face) and type (int/float/double/vec2/vec3/vec4)::
+
+      prop = mesh.add_edge_vec3_property("my_prop")
+      prop[e] = Vec3(1.0, 1.0, 1.0)
+
+* ``load(path)``, ``load_with_report(path)``, ``Mesh.load(path)``, ``mesh.save(path)``.
+
+Errors: ``TopologyError`` and ``FormatError`` are ValueErrors, invalid arguments raise
+ValueError, bad handles IndexError, I/O failures OSError, memory budget MemoryError, and a
+cancelled operation KeyboardInterrupt.
+"""
+
+from . import _meshpipe
+from ._meshpipe import *  # noqa: F401,F403 (the public API)
+from ._meshpipe import (  # noqa: F401 (explicit for readers and linters)
+    BBox,
+    Edge,
+    Face,
+    FormatError,
+    Halfedge,
+    Mesh,
+    TopologyError,
+    Vec2,
+    Vec3,
+    Vec4,
+    Vertex,
+    __version__,
+    distance,
+    load,
+    load_with_report,
+    save,
+)
+
+#: Element kinds, as spelled in the property method names.
+ELEMENT_KINDS = ("vertex", "halfedge", "edge", "face")
+#: Property value types, as spelled in the property method names.
+PROPERTY_TYPES = ("int", "float", "double", "vec2", "vec3", "vec4")
+
+_HANDLE_KIND = {Vertex: "vertex", Halfedge: "halfedge", Edge: "edge", Face: "face"}
+
+
+def _check_kind_type(kind, type=None):
+    if kind not in ELEMENT_KINDS:
+        raise ValueError(f"unknown element kind {kind!r}; expected one of {ELEMENT_KINDS}")
+    if type is not None and type not in PROPERTY_TYPES:
+        raise ValueError(f"unknown property type {type!r}; expected one of {PROPERTY_TYPES}")
+
+
+def add_property(mesh, kind, type, name, default_value=None):
+    """``mesh.add_<kind>_<type>_property(name, default_value)`` with kind and type as strings.
+
+    Example: ``add_property(mesh, "vertex", "float", "quality", 1.0)``.
+    """
+    _check_kind_type(kind, type)
+    method = getattr(mesh, f"add_{kind}_{type}_property")
+    return method(name) if default_value is None else method(name, default_value)
+
+
+def get_property(mesh, kind, name):
+    """The ``kind`` property called ``name`` whatever its type (e.g. a VertexVec3Property), or
+    None."""
+    _check_kind_type(kind)
+    return getattr(mesh, f"get_{kind}_property")(name)
+
+
+def property_names(mesh):
+    """``{kind: [names]}`` for every element kind."""
+    return {kind: getattr(mesh, f"{kind}_properties")() for kind in ELEMENT_KINDS}
+
+
+def handle_kind(handle):
+    """``"vertex"``, ``"halfedge"``, ``"edge"`` or ``"face"`` for a handle."""
+    try:
+        return _HANDLE_KIND[type(handle)]
+    except KeyError:
+        raise TypeError(f"not a mesh element handle: {handle!r}") from None
+
+
+def triangle_mesh(points, triangles):
+    """A Mesh from an (n, 3) point array and an (m, 3) triangle index array (see
+    ``Mesh.from_arrays``, which also takes polygons)."""
+    return Mesh.from_arrays(points, triangles)
