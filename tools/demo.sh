@@ -18,4 +18,14 @@ echo "== meshpipe convert: PLY -> OBJ -> STL, each read back"
 "$MESHPIPE" convert "$OUT/scan.obj" "$OUT/scan.stl"
 "$MESHPIPE" info "$OUT/scan.stl" --json
 echo
+echo "== meshpipe import: the scan as a chunked store, within 256 MiB"
+rm -rf "$OUT/scan.mps"
+"$MESHPIPE" import "$OUT/scan.ply" "$OUT/scan.mps" --memory 256M --chunk-faces 65536
+"$MESHPIPE" info "$OUT/scan.mps" --memory 64M --stats
+"$MESHPIPE" verify "$OUT/scan.mps"
+echo
+echo "== meshpipe export: the store back to PLY, seam copies welded"
+"$MESHPIPE" export "$OUT/scan.mps" "$OUT/scan_from_store.ply" --memory 64M
+"$MESHPIPE" info "$OUT/scan_from_store.ply"
+echo
 echo "demo files are in $OUT"
