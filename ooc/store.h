@@ -40,9 +40,12 @@ class CorruptError : public FormatError {
 class Store {
  public:
   /// Create a new, empty store directory (generation 0, no chunks, nothing committed yet).
+  /// Writes the empty generation-0 manifest.json and chunks/, so the store can be opened.
+  /// @param path  a directory that does not exist yet, or an empty one
   /// @throws IoError if `path` exists and is not an empty directory, or cannot be created
   static Store create(const std::string& path);
-  /// Open an existing store: reads and checks manifest.json.
+  /// Open an existing store: reads and checks manifest.json. Leftover temporaries of a
+  /// crashed writer (*.tmp) are ignored (collect_garbage() removes them).
   /// @throws IoError (missing), FormatError (bad or newer manifest)
   static Store open(const std::string& path);
 
@@ -52,20 +55,35 @@ class Store {
 
   const std::string& path() const;
   /// The manifest of the last committed generation (or of the staged one after changes).
+  /// This is the staged manifest: equal to the committed one until something is written.
+  /// Not synchronized with concurrent write_chunk() calls.
   const Manifest& manifest() const;
   /// The manifest that the next commit() will publish; edit counts/metadata here.
   Manifest& staged();
 
-  /// Read and decode chunk `id` of the staged manifest. Thread-safe.
+  /// Read and decode chunk `id` of the staged manifest. Thread-safe. Every section's checksum
+  /// is checked, and the file's size and whole-file checksum against the manifest entry.
+  /// @throws InvalidArgument if the manifest has no chunk `id`
   /// @throws CorruptError naming file, chunk and section on a checksum mismatch or truncation
+  ///         (section "header", "directory", "footer" for those parts, "file" for a missing
+  ///         or unreadable file or a file that is not the one the manifest names)
   Chunk read_chunk(uint32_t id) const;
   /// Encode `chunk` into a new immutable file (fsynced) and point the staged manifest's entry
-  /// for chunk.id at it (the entry's counts and bounds are recomputed). Thread-safe.
-  /// @throws InvalidArgument if the chunk mesh has garbage (collect it first)
+  /// for chunk.id at it (the entry's counts and bounds are recomputed). Thread-safe for
+  /// different chunks; the file is chunks/c<id, 6 digits>_g<committed generation + 1>.bin,
+  /// written to a temporary, fsynced, renamed into place, and the directory fsynced. The
+  /// manifest's chunk list grows to chunk.id + 1 entries if needed.
+  /// @param chunk  chunk.global_ids must have one id per vertex
+  /// @throws InvalidArgument if the chunk mesh has garbage (collect it first), or a property
+  ///         has a type the store cannot hold; IoError if the file cannot be written
   ChunkInfo write_chunk(const Chunk& chunk);
-  /// Publish the staged manifest as generation + 1, atomically and durably.
+  /// Publish the staged manifest as generation + 1, atomically and durably (manifest.json.tmp,
+  /// fsync, rename over manifest.json, fsync the directory). Call it when no write_chunk() is
+  /// running. @throws IoError (the committed generation is then unchanged)
   void commit();
-  /// Remove chunk files and temporaries not referenced by the committed manifest.
+  /// Remove chunk files and temporaries not referenced by the committed manifest. Files the
+  /// staged manifest references (written but not committed yet) are kept. Call it when no
+  /// write_chunk() is running: in-flight temporaries would be removed.
   /// @return number of files removed
   size_t collect_garbage();
 

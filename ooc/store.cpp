@@ -1,0 +1,286 @@
+// The on-disk store: directory layout, atomic durable writes, generations.
+#include "ooc/store.h"
+
+#include <dirent.h>
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <set>
+
+#include "ooc/chunk_codec.h"
+#include "ooc/store_io.h"
+
+namespace meshpipe {
+
+// ------------------------------------------------------------------ file helpers
+
+namespace store_io {
+
+std::string os_error(const std::string& what, const std::string& path) {
+  return what + " '" + path + "': " + std::strerror(errno);
+}
+
+bool exists(const std::string& path) {
+  struct stat st;
+  return ::stat(path.c_str(), &st) == 0;
+}
+
+std::vector<uint8_t> read_file(const std::string& path) {
+  int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) throw IoError(os_error("cannot open", path));
+  struct stat st;
+  if (::fstat(fd, &st) != 0) {
+    ::close(fd);
+    throw IoError(os_error("cannot stat", path));
+  }
+  std::vector<uint8_t> buf(static_cast<size_t>(st.st_size));
+  size_t got = 0;
+  while (got < buf.size()) {
+    ssize_t r = ::read(fd, buf.data() + got, buf.size() - got);
+    if (r < 0 && errno == EINTR) continue;
+    if (r < 0) {
+      ::close(fd);
+      throw IoError(os_error("cannot read", path));
+    }
+    if (r == 0) break;  // shrank while reading
+    got += static_cast<size_t>(r);
+  }
+  ::close(fd);
+  buf.resize(got);
+  return buf;
+}
+
+void fsync_dir(const std::string& dir) {
+  int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) throw IoError(os_error("cannot open directory", dir));
+  if (::fsync(fd) != 0 && errno != EINVAL) {
+    ::close(fd);
+    throw IoError(os_error("cannot fsync directory", dir));
+  }
+  ::close(fd);
+}
+
+void write_file_atomic(const std::string& path, const std::string& tmp, const void* data,
+                       size_t n) {
+  int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) throw IoError(os_error("cannot create", tmp));
+  const uint8_t* p = static_cast<const uint8_t*>(data);
+  size_t done = 0;
+  while (done < n) {
+    ssize_t w = ::write(fd, p + done, n - done);
+    if (w < 0 && errno == EINTR) continue;
+    if (w < 0) {
+      std::string msg = os_error("cannot write", tmp);
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      throw IoError(msg);
+    }
+    done += static_cast<size_t>(w);
+  }
+  if (::fsync(fd) != 0) {
+    std::string msg = os_error("cannot fsync", tmp);
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw IoError(msg);
+  }
+  ::close(fd);
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    std::string msg = os_error("cannot rename onto", path);
+    ::unlink(tmp.c_str());
+    throw IoError(msg);
+  }
+  const size_t slash = path.find_last_of('/');
+  fsync_dir(slash == std::string::npos ? "." : path.substr(0, slash));
+}
+
+std::vector<std::string> list_dir(const std::string& dir) {
+  std::vector<std::string> out;
+  DIR* d = ::opendir(dir.c_str());
+  if (!d) throw IoError(os_error("cannot list", dir));
+  while (dirent* e = ::readdir(d)) {
+    std::string n = e->d_name;
+    if (n != "." && n != "..") out.push_back(n);
+  }
+  ::closedir(d);
+  return out;
+}
+
+Manifest read_manifest(const std::string& store) {
+  const std::string path = store + "/manifest.json";
+  if (!exists(path)) throw IoError("not a MeshPipe store: '" + path + "' is missing");
+  std::vector<uint8_t> b = read_file(path);
+  return manifest_from_json(std::string(b.begin(), b.end()), path);
+}
+
+}  // namespace store_io
+
+using namespace store_io;
+
+namespace {
+
+bool ends_with(const std::string& s, const std::string& suffix) {
+  return s.size() >= suffix.size() &&
+         s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
+}
+
+std::string chunk_file_name(uint32_t id, uint64_t generation) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "chunks/c%06u_g%llu.bin", id,
+                static_cast<unsigned long long>(generation));
+  return buf;
+}
+
+std::string strip_slashes(std::string p) {
+  while (p.size() > 1 && p.back() == '/') p.pop_back();
+  return p;
+}
+
+std::atomic<uint64_t> g_tmp_counter{0};
+
+}  // namespace
+
+struct Store::Impl {
+  std::string path;
+  Manifest committed;  ///< what manifest.json holds
+  Manifest staged;     ///< what the next commit publishes
+  mutable std::mutex mu;
+};
+
+Store::Store(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+Store::Store(Store&&) noexcept = default;
+Store& Store::operator=(Store&&) noexcept = default;
+Store::~Store() = default;
+
+Store Store::create(const std::string& path_in) {
+  const std::string path = strip_slashes(path_in);
+  struct stat st;
+  if (::stat(path.c_str(), &st) == 0) {
+    if (!S_ISDIR(st.st_mode)) throw IoError("cannot create store '" + path + "': not a directory");
+    if (!list_dir(path).empty())
+      throw IoError("cannot create store '" + path + "': directory is not empty");
+  } else if (::mkdir(path.c_str(), 0755) != 0) {
+    throw IoError(os_error("cannot create store directory", path));
+  }
+  if (::mkdir((path + "/chunks").c_str(), 0755) != 0 && errno != EEXIST)
+    throw IoError(os_error("cannot create directory", path + "/chunks"));
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  const std::string text = manifest_to_json(impl->committed);
+  write_file_atomic(path + "/manifest.json", path + "/manifest.json.tmp", text.data(), text.size());
+  fsync_dir(path + "/chunks");
+  const size_t slash = path.find_last_of('/');
+  fsync_dir(slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash)));
+  impl->staged = impl->committed;
+  return Store(std::move(impl));
+}
+
+Store Store::open(const std::string& path_in) {
+  auto impl = std::make_unique<Impl>();
+  impl->path = strip_slashes(path_in);
+  impl->committed = read_manifest(impl->path);
+  impl->staged = impl->committed;
+  return Store(std::move(impl));
+}
+
+const std::string& Store::path() const {
+  return impl_->path;
+}
+const Manifest& Store::manifest() const {
+  return impl_->staged;
+}
+Manifest& Store::staged() {
+  return impl_->staged;
+}
+
+Chunk Store::read_chunk(uint32_t id) const {
+  ChunkInfo info;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    if (id >= impl_->staged.chunks.size() || impl_->staged.chunks[id].file.empty())
+      throw InvalidArgument("store '" + impl_->path + "' has no chunk " + std::to_string(id));
+    info = impl_->staged.chunks[id];
+  }
+  const std::string path = impl_->path + "/" + info.file;
+  std::vector<uint8_t> bytes;
+  try {
+    bytes = read_file(path);
+  } catch (const IoError& e) {
+    throw CorruptError(path, id, "file", e.what());
+  }
+  ChunkFileReader reader(std::move(bytes), path, id);
+  Chunk c = decode_chunk(reader);
+  if (reader.file_bytes() != info.file_bytes)
+    reader.fail("file", "file has " + std::to_string(reader.file_bytes()) +
+                            " bytes, the manifest says " + std::to_string(info.file_bytes));
+  if (reader.file_checksum() != info.checksum)
+    reader.fail("file", "whole-file checksum does not match the manifest (a different file?)");
+  return c;
+}
+
+ChunkInfo Store::write_chunk(const Chunk& chunk) {
+  uint64_t generation;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    generation = impl_->committed.generation + 1;
+  }
+  ChunkInfo info = chunk_info(chunk);
+  std::vector<uint8_t> bytes = encode_chunk(chunk, &info.raw_bytes);
+  info.file = chunk_file_name(chunk.id, generation);
+  info.file_bytes = bytes.size();
+  info.checksum = xxhash64(bytes.data(), bytes.size());
+  const std::string path = impl_->path + "/" + info.file;
+  const std::string tmp = path + "." + std::to_string(::getpid()) + "." +
+                          std::to_string(g_tmp_counter.fetch_add(1)) + ".tmp";
+  write_file_atomic(path, tmp, bytes.data(), bytes.size());
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    auto& chunks = impl_->staged.chunks;
+    if (chunks.size() <= chunk.id) {
+      const size_t old = chunks.size();
+      chunks.resize(chunk.id + 1);
+      for (size_t i = old; i < chunks.size(); ++i) chunks[i].id = static_cast<uint32_t>(i);
+    }
+    chunks[chunk.id] = info;
+  }
+  return info;
+}
+
+void Store::commit() {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  Manifest next = impl_->staged;
+  next.format_version = kStoreFormatVersion;
+  next.generation = impl_->committed.generation + 1;
+  const std::string text = manifest_to_json(next);
+  write_file_atomic(impl_->path + "/manifest.json", impl_->path + "/manifest.json.tmp", text.data(),
+                    text.size());
+  impl_->committed = next;
+  impl_->staged = std::move(next);
+}
+
+size_t Store::collect_garbage() {
+  std::set<std::string> live;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    for (auto* m : {&impl_->committed, &impl_->staged})
+      for (auto& c : m->chunks)
+        if (!c.file.empty()) live.insert(c.file);
+  }
+  size_t removed = 0;
+  const std::string dir = impl_->path + "/chunks";
+  for (const std::string& name : list_dir(dir)) {
+    const std::string rel = "chunks/" + name;
+    if (live.count(rel) && !ends_with(name, ".tmp")) continue;
+    if (::unlink((dir + "/" + name).c_str()) == 0) ++removed;
+  }
+  const std::string mtmp = impl_->path + "/manifest.json.tmp";
+  if (exists(mtmp) && ::unlink(mtmp.c_str()) == 0) ++removed;
+  if (removed) fsync_dir(dir);
+  return removed;
+}
+
+}  // namespace meshpipe
