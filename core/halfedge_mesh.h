@@ -331,7 +331,7 @@ class HalfedgeMesh {
   // ---------------------------------------------------------------- properties
 #define MESHPIPE_PROPS(Kind, kind, container)                                            \
   template <class T>                                                                     \
-  Property<Kind, T> add_##kind##_property(const std::string& name, const T& def = T()) { \
+  Property<Kind, T> add_##kind##_property(const std::string& name, const T& def = zero_value<T>()) { \
     return Property<Kind, T>(container.add<T>(check_name(name), def));                   \
   }                                                                                      \
   template <class T>                                                                     \
@@ -339,7 +339,7 @@ class HalfedgeMesh {
     return Property<Kind, T>(container.get<T>(name));                                    \
   }                                                                                      \
   template <class T>                                                                     \
-  Property<Kind, T> kind##_property(const std::string& name, const T& def = T()) {       \
+  Property<Kind, T> kind##_property(const std::string& name, const T& def = zero_value<T>()) {       \
     return Property<Kind, T>(container.get_or_add<T>(check_name(name), def));            \
   }                                                                                      \
   template <class T>                                                                     \

@@ -37,6 +37,14 @@ constexpr PropertyType property_type_of() {
     return PropertyType::Other;
 }
 
+/// The value a property element takes when none is given: zero for numbers and vectors (Eigen
+/// leaves its vectors uninitialized otherwise), T{} for other types.
+template <class T>
+T zero_value() {
+  if constexpr (std::is_base_of_v<Eigen::MatrixBase<T>, T>) return T::Zero();
+  else return T{};
+}
+
 /// Name of a property type ("int", "float", "double", "vec2", "vec3", "vec4", "other").
 const char* property_type_name(PropertyType t);
 
@@ -142,7 +150,7 @@ class PropertyContainer {
 
   /// Add a property; throws InvalidArgument if the name is taken.
   template <class T>
-  std::shared_ptr<PropertyArray<T>> add(const std::string& name, const T& def = T()) {
+  std::shared_ptr<PropertyArray<T>> add(const std::string& name, const T& def = zero_value<T>()) {
     if (find(name)) throw InvalidArgument("property '" + name + "' already exists");
     auto a = std::make_shared<PropertyArray<T>>(name, def);
     a->resize(size_);
@@ -158,7 +166,8 @@ class PropertyContainer {
   }
   /// Get or add.
   template <class T>
-  std::shared_ptr<PropertyArray<T>> get_or_add(const std::string& name, const T& def = T()) {
+  std::shared_ptr<PropertyArray<T>> get_or_add(const std::string& name,
+                                               const T& def = zero_value<T>()) {
     auto a = find(name);
     if (a && a->type_info() != typeid(T))
       throw InvalidArgument("property '" + name + "' exists with type " +

@@ -139,7 +139,9 @@ TEST(HalfedgeMesh, FacesInAnyOrderNeedPatchRelinking) {
   for (int i : {0, 3, 1, 4, 2, 5}) {
     m.add_triangle(c, r[i], r[(i + 1) % 6]);
     expect_valid(m);
-    if (i == 3) EXPECT_FALSE(m.is_manifold(c));  // two separate fans for now
+    if (i == 3) {
+      EXPECT_FALSE(m.is_manifold(c));  // two separate fans for now
+    }
   }
   EXPECT_TRUE(m.is_manifold(c));
   EXPECT_FALSE(m.is_boundary(c));
