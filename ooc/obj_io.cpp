@@ -30,6 +30,10 @@ const double kNaN3[3] = {kNaN, kNaN, kNaN};
 inline void append(std::vector<double>& v, const double* x, int n) {
   for (int i = 0; i < n; ++i) v.push_back(x[i]);
 }
+/// Appends n (<= 3) values rounded to float (the declared type of OBJ attributes).
+inline void append_float(std::vector<double>& v, const double* x, int n) {
+  for (int i = 0; i < n; ++i) v.push_back(double(float(x[i])));
+}
 
 std::string os_error(const std::string& what, const std::string& path) {
   return what + " " + path + ": " + std::strerror(errno);
@@ -235,7 +239,7 @@ ObjScan scan_obj(const std::string& path, const ProgressFn& progress) {
         ++scan.vertices;
         if (!scan.colors) {
           int n = 0;
-          for (p = skip_space(p, e); p < e; p = skip_space(skip_token(p, e), e)) ++n;
+          for (p = skip_space(p, e); p < e && *p != '#'; p = skip_space(skip_token(p, e), e)) ++n;
           if (n == 6) scan.colors = true;
         }
         break;
@@ -246,7 +250,7 @@ ObjScan scan_obj(const std::string& path, const ProgressFn& progress) {
         if (!std::memchr(p, '/', size_t(e - p))) break;  // the common `f a b c`
         // A corner uses vt if its first '/' is followed by something else than '/' or a space,
         // vn if its second '/' is followed by something (same rule as the parser).
-        while ((p = skip_space(p, e)) < e) {
+        while ((p = skip_space(p, e)) < e && *p != '#') {
           const char* t = skip_token(p, e);
           const char* s1 = static_cast<const char*>(std::memchr(p, '/', size_t(t - p)));
           if (s1) {
@@ -258,8 +262,12 @@ ObjScan scan_obj(const std::string& path, const ProgressFn& progress) {
         }
         break;
       }
-      case Keyword::TexCoord: ++scan.texcoords; break;
-      case Keyword::Normal: ++scan.normals; break;
+      case Keyword::TexCoord:
+        ++scan.texcoords;
+        break;
+      case Keyword::Normal:
+        ++scan.normals;
+        break;
       case Keyword::MtlLib:
         while ((p = skip_space(p, e)) < e) {
           const char* t = skip_token(p, e);
@@ -382,7 +390,7 @@ class ObjParser {
   /// if there are more).
   int numbers(const char* p, const char* e, double* out, int max) {
     int n = 0;
-    while ((p = skip_space(p, e)) < e) {
+    while ((p = skip_space(p, e)) < e && *p != '#') {  // a '#' starts a trailing comment
       if (n == max) return max + 1;
       const char* t = skip_token(p, e);
       const char* q = p;
@@ -426,7 +434,7 @@ class ObjParser {
     append(vpos_, x, 3);
     if (scan_.colors) {
       if (n == 6) {
-        append(vcolor_, x + 3, 3);
+        append_float(vcolor_, x + 3, 3);
       } else {
         append(vcolor_, kNaN3, 3);
       }
@@ -447,7 +455,7 @@ class ObjParser {
                                 ": third texture coordinates (vt u v w) are not kept");
     }
     ++file_texcoords_;
-    if (scan_.corner_texcoords) append(vt_, x, 2);
+    if (scan_.corner_texcoords) append_float(vt_, x, 2);
   }
 
   void normal(const char* p, const char* e) {
@@ -458,7 +466,7 @@ class ObjParser {
            (n > 3 ? std::string("more than 3") : std::to_string(n)));
     }
     ++file_normals_;
-    if (scan_.corner_normals) append(vn_, x, 3);
+    if (scan_.corner_normals) append_float(vn_, x, 3);
   }
 
   /// Parses an index starting at p (which is not a space); returns the end or null.
@@ -514,7 +522,7 @@ class ObjParser {
       fail("malformed face corner \"" + std::string(t, te) + "\" at column " +
            std::to_string(column(t)));
     };
-    while ((p = skip_space(p, e)) < e) {
+    while ((p = skip_space(p, e)) < e && *p != '#') {  // a '#' starts a trailing comment
       const char* tok = p;
       int64_t vi = 0, ti = 0, ni = 0;
       bool has_t = false, has_n = false;
@@ -765,7 +773,6 @@ struct ObjWriter::Impl {
   std::string path;
   OutFile out;
   bool begun = false;
-  bool positions_float = false;
   std::vector<std::string> materials;
   std::vector<std::string> dropped;
 
@@ -810,7 +817,6 @@ void ObjWriter::begin(const StreamHeader& header) {
   if (m.begun) throw InvalidArgument("ObjWriter: begin() called twice");
   m.begun = true;
   const FileMetadata& md = header.metadata;
-  m.positions_float = header.precision == Precision::Float32;
   m.materials = md.materials;
 
   auto is_float = [](const AttributeSpec& a) { return a.file_type == ScalarType::Float32; };
@@ -888,11 +894,11 @@ void ObjWriter::vertices(const VertexBatch& b) {
   for (size_t i = 0; i < b.count; ++i) {
     m.out.put("v ");
     const double* p = b.positions + 3 * i;
-    m.out.number(p[0], m.positions_float);
+    m.out.number(p[0], false);
     m.out.put(' ');
-    m.out.number(p[1], m.positions_float);
+    m.out.number(p[1], false);
     m.out.put(' ');
-    m.out.number(p[2], m.positions_float);
+    m.out.number(p[2], false);
     if (color && !has_nan(color + 3 * i, 3)) {
       for (int k = 0; k < 3; ++k) {
         m.out.put(' ');

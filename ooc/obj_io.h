@@ -24,25 +24,29 @@ namespace meshpipe {
 ///
 /// Stream produced:
 ///  - header: source = `path`; precision = Float64 always (text may carry any number of digits
-///    and the precision cannot be known before parsing every coordinate); vertex_count and
+///    and the precision cannot be known before parsing every coordinate; positions are
+///    delivered as parsed, to the nearest double); vertex_count and
 ///    face_count are set when `options.lenient` is false (a strict read either delivers exactly
 ///    that many or throws) and left empty when it is true; metadata.source_format = "obj";
 ///    metadata.comments = the `#` lines before the first statement, without the `#` and one
 ///    following space; metadata.mtllibs = the `mtllib` file names (each listed once, in order);
 ///    metadata.materials = the distinct `usemtl` names in order of first use.
-///  - vertex attribute "color" (3 components, Float32, values as written, normally [0,1]) if
-///    any `v` line has six numbers (`v x y z r g b`); vertices without a color get NaN. The
+///  - vertex attribute "color" (3 components, Float32, normally in [0,1]) if any `v` line has
+///    six numbers (`v x y z r g b`); vertices without a color get NaN. The
 ///    optional `w` of `v x y z w` is dropped (with a warning if it is not 1).
 ///  - face attribute "material" (1 component, Int32) = index into metadata.materials of the
 ///    `usemtl` in force, -1 before the first one; present only if the file has a `usemtl`.
 ///  - corner attribute "texcoord" (2 components u v, Float32) if some face corner has a `vt`
 ///    index, corner attribute "normal" (3 components, Float32) if some face corner has a `vn`
 ///    index; corners without one get NaN. The optional `w` of `vt` is dropped (with a warning
-///    if it is not 0).
+///    if it is not 0). Attribute values are rounded to float, their declared type (what
+///    every consumer of colors, normals and texture coordinates uses); this is what makes a
+///    write by ObjWriter and a read give them back exactly, in their shortest form.
 ///  - vertices and faces in file order. Batches of both kinds may interleave; a face batch only
 ///    refers to vertices delivered before it.
 ///
 /// Indices may be absolute (1-based) or negative (relative to the entries defined so far).
+/// On `v`, `vt`, `vn` and `f` lines a token starting with `#` begins a trailing comment.
 /// Errors (FormatError; where = "line N", the first physical line of the statement):
 ///  - malformed number or index (the message gives the token and its column), a `v` line
 ///    without 3, 4 or 6 numbers, a `vn` without 3, a `vt` without 1 to 3, an index 0, `usemtl`
@@ -69,14 +73,16 @@ ReadStats read_obj(const std::string& path, MeshSink& sink, const ReadOptions& o
 ///  - `# ` + each of metadata.comments, then one `mtllib` line per metadata.mtllibs entry.
 ///  - one `v x y z` line per vertex, `v x y z r g b` when the stream has a 3-component vertex
 ///    attribute "color" (values as they travel in the stream, i.e. already in [0,1] for
-///    integer colors read with a `normalize`; vertices whose color has a NaN get no color). Numbers
-///    are written so that read_obj gives them back exactly: the shortest decimal that parses back
-///    to the same double. Two exceptions write the shortest decimal of the float instead, which is
-///    much shorter and which reads back (as a float, or rounded to float) to the same float, but
-///    not to the same double: positions when header.precision is Float32 and attribute values whose
-///    file_type is Float32, in both cases only when the value is exactly a float. A consequence
-///    worth knowing: an OBJ value such as 0.100000001490116 (exactly a float, written with more
-///    digits than needed) in a Float32 attribute comes back from a write and read as 0.1.
+///    integer colors read with a `normalize`; vertices whose color has a NaN get no color).
+///  - positions in the shortest decimal that parses back to the same double, whatever
+///    header.precision says, so that read_obj gives every position back exactly. (The float's
+///    shortest decimal would be shorter for Float32 positions, but read_obj, which cannot know
+///    the precision up front, would read it as a different double.)
+///  - attribute values in the shortest decimal of the float when the file_type is Float32 and
+///    the value is exactly a float, else in the shortest decimal of the double. read_obj rounds
+///    attribute values to float, so it gives back exactly every attribute value that is a
+///    float (streams from read_obj, read_stl and float PLY columns always qualify), and others
+///    rounded to float.
 ///  - a 3-component vertex attribute "normal" becomes one `vn` line after each `v` line, and a
 ///    2- or 3-component vertex attribute "texcoord" one `vt` line, used by the faces'
 ///    corners, unless the stream has a corner attribute of the same name (which wins; the

@@ -10,7 +10,10 @@
 #include <charconv>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
+#include <memory>
+#include <new>
 #include <string_view>
 
 #include "core/error.h"
@@ -105,7 +108,7 @@ class WeldMap {
  public:
   /// Index of the vertex at `k` (3 float bit patterns); if new, it gets `next` and `added`.
   uint64_t find_or_add(const uint32_t* k, uint64_t next, bool& added) {
-    if ((used_ + 1) * 2 > slots_.size()) grow();
+    if ((used_ + 1) * 2 > size_) grow();
     size_t i = hash(k) & mask_;
     for (;;) {
       Slot& s = slots_[i];
@@ -127,6 +130,18 @@ class WeldMap {
     }
   }
 
+  /// Hints that `k` will be looked up soon (the table is far bigger than the caches).
+  void prefetch(const uint32_t* k) const {
+    if (size_) __builtin_prefetch(&slots_[hash(k) & mask_]);
+  }
+
+  /// Makes room for `n` vertices without growing.
+  void reserve(uint64_t n) {
+    size_t want = size_t(1) << 16;
+    while (want < 2 * n && want < (size_t(1) << 40)) want *= 2;
+    if (want > size_) rehash(want);
+  }
+
  private:
   struct Slot {
     uint32_t x, y, z, id;  // id = vertex index + 1, 0 = empty
@@ -138,12 +153,20 @@ class WeldMap {
     h *= 0xBF58476D1CE4E5B9ull;
     return size_t(h ^ (h >> 32));
   }
-  void grow() {
-    std::vector<Slot> old;
-    old.swap(slots_);
-    slots_.assign(old.empty() ? size_t(1) << 16 : old.size() * 2, Slot{0, 0, 0, 0});
-    mask_ = slots_.size() - 1;
-    for (const Slot& s : old) {
+  struct Free {
+    void operator()(Slot* p) const { std::free(p); }
+  };
+  void grow() { rehash(size_ ? size_ * 2 : size_t(1) << 16); }
+  void rehash(size_t size) {
+    // calloc: the zero pages of a big table are not touched before they are used.
+    std::unique_ptr<Slot[], Free> slots(static_cast<Slot*>(std::calloc(size, sizeof(Slot))));
+    if (!slots) throw std::bad_alloc();
+    std::swap(slots, slots_);
+    size_t old_size = size_;
+    size_ = size;
+    mask_ = size - 1;
+    for (size_t j = 0; j < old_size; ++j) {
+      const Slot& s = slots[j];
       if (s.id == 0) continue;
       const uint32_t k[3] = {s.x, s.y, s.z};
       size_t i = hash(k) & mask_;
@@ -151,8 +174,8 @@ class WeldMap {
       slots_[i] = s;
     }
   }
-  std::vector<Slot> slots_;
-  size_t mask_ = 0, used_ = 0;
+  std::unique_ptr<Slot[], Free> slots_;
+  size_t size_ = 0, mask_ = 0, used_ = 0;
 };
 
 // ------------------------------------------------------------------------------------------
@@ -163,6 +186,16 @@ class TriangleStream {
   TriangleStream(MeshSink& sink, const ReadOptions& options, ReadStats& stats, bool attributes)
       : sink_(sink), options_(options), stats_(stats), attributes_(attributes) {
     offsets_.push_back(0);
+  }
+
+  /// Expect about `n` distinct vertices (sizes the welding table).
+  void expect_vertices(uint64_t n) {
+    if (options_.weld_stl) weld_.reserve(n);
+  }
+  /// Hints that the triangle with the 9 float bit patterns `p` comes soon.
+  void prefetch(const uint32_t* p) const {
+    if (!options_.weld_stl) return;
+    for (int c = 0; c < 3; ++c) weld_.prefetch(p + 3 * c);
   }
 
   /// `fraction` is the progress reported after each batch (fraction of the work done).
@@ -268,10 +301,8 @@ ReadStats read_binary(const std::string& path, File& file, uint64_t size, MeshSi
   ReadStats stats;
   unsigned char head[84];
   if (size < 84 || file.read(head, 84) != 84) {
-    throw FormatError(path, byte_at(size),
-                      "too short for a binary STL (84 bytes of header and count needed, the file "
-                      "has " +
-                          std::to_string(size) + ")");
+    std::string what = "too short for a binary STL (84 bytes of header and count needed, ";
+    throw FormatError(path, byte_at(size), what + "the file has " + std::to_string(size) + ")");
   }
   uint64_t announced = load_u32(head + kHeaderSize);
   uint64_t expected = 84 + kRecordSize * announced;
@@ -334,11 +365,17 @@ ReadStats read_binary(const std::string& path, File& file, uint64_t size, MeshSi
   sink.begin(header);
 
   TriangleStream tris(sink, options, stats, attributes);
+  tris.expect_vertices(complete / 2);  // a closed triangle mesh has about half as many vertices
+  constexpr size_t kAhead = 8;         // triangles to prefetch welding slots for
   for_chunks([&](uint64_t done, size_t n) {
     for (size_t i = 0; i < n; ++i) {
       tris.set_fraction(double(done + i + 1) / double(complete));
       const unsigned char* r = buf.data() + i * kRecordSize;
       uint32_t p[9];
+      if (i + kAhead < n) {
+        for (int k = 0; k < 9; ++k) p[k] = load_u32(r + kAhead * kRecordSize + 12 + 4 * k);
+        tris.prefetch(p);
+      }
       int bad = 0;
       for (int k = 0; k < 9; ++k) p[k] = load_u32(r + 12 + 4 * k);
       for (int c = 0; c < 3; ++c) {
@@ -757,6 +794,8 @@ void StlWriter::begin(const StreamHeader& header) {
   }
   for (const AttributeSpec& a : md.corner_attributes) m.dropped.push_back("corner:" + a.name);
 
+  if (header.vertex_count && *header.vertex_count < (uint64_t(1) << 40))
+    m.positions.reserve(size_t(3 * *header.vertex_count));
   m.file = std::make_unique<File>(m.path, "wb");
   m.out = std::make_unique<Buffer>(*m.file);
   if (m.options.binary) {
@@ -780,7 +819,6 @@ void StlWriter::vertices(const VertexBatch& b) {
     throw InvalidArgument("StlWriter: vertex batch starts at " + std::to_string(b.first) +
                           ", expected " + std::to_string(m.positions.size() / 3));
   }
-  m.positions.reserve(m.positions.size() + 3 * b.count);
   for (size_t i = 0; i < 3 * b.count; ++i) m.positions.push_back(float(b.positions[i]));
 }
 

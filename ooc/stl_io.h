@@ -36,10 +36,13 @@ namespace meshpipe {
 ///  - face attribute "stl_attribute" (1 component, UInt16): the attribute byte count of each
 ///    binary triangle, only if at least one is non-zero (some programs keep colors there).
 ///  - vertices: with `options.weld_stl`, vertices with bit-identical positions become one
-///    (+0 and -0 stay apart), numbered in order of first use; the hash table this needs takes
-///    16 bytes per slot, at most 4 slots per distinct vertex. Without welding, 3 vertices per
-///    triangle. Vertices are delivered before the faces that use them; vertex and face batches
-///    interleave (each face batch only refers to vertices delivered before it).
+///    (+0 and -0 stay apart), numbered in order of first use. The hash table this needs has
+///    16-byte slots, at least 2 per distinct vertex (at most 4 once it grows); for a binary file it
+///    is sized up front to 1 to 2 slots per announced triangle (16 to 32 bytes per 50-byte record)
+///    and grows from there only if more than half the triangle count of distinct vertices turn up.
+///    Without welding, 3 vertices per triangle. Vertices are delivered before the faces that use
+///    them; vertex and face batches interleave (each face batch only refers to vertices delivered
+///    before it).
 ///
 /// Errors (FormatError; binary: where = "byte N", ascii: where = "line N"):
 ///  - binary: file shorter than 84 bytes, or truncated (where = the first incomplete triangle

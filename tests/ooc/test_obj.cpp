@@ -240,6 +240,47 @@ TEST(ObjRead, ErrorsAfterAContinuationNameTheFirstLine) {
             "FILE:line 2: malformed number \"x\" at column 9");
 }
 
+TEST(ObjRead, TrailingCommentsOnDataLines) {
+  CollectingSink s = read_text(
+      "v 0 0 0 # origin\nv 1 0 0 #x\nv 0 1 0\t# y\nvn 0 0 1 # up\n"
+      "f 1 2 3 # 1/1/1 would be a texcoord\n");
+  EXPECT_TRUE(test::same_bits(s.positions, {0, 0, 0, 1, 0, 0, 0, 1, 0}));
+  EXPECT_EQ(s.faces, (std::vector<std::vector<uint64_t>>{{0, 1, 2}}));
+  EXPECT_TRUE(s.header.metadata.corner_attributes.empty());
+  EXPECT_EQ(read_error("v 1 0 0#x\n"), "FILE:line 1: malformed number \"0#x\" at column 7");
+}
+
+TEST(ObjRead, LinesCrossingAndExceedingTheReadBuffer) {
+  // A 5 MiB comment (longer than the 4 MiB read buffer), then 7 MiB of vertices and faces so
+  // that many lines cross buffer ends.
+  std::string comment(5 << 20, 'c');
+  std::string text = "# " + comment + "\n";
+  const int n = 300000;
+  for (int i = 0; i < n; ++i) {
+    text += "v " + std::to_string(i) + ".5 -" + std::to_string(i) + " 0.25\n";
+  }
+  for (int i = 1; i + 2 <= n; i += 3) {
+    text += "f " + std::to_string(i) + " " + std::to_string(i + 1) + " \\\n " +
+            std::to_string(i + 2) + "\n";
+  }
+  ASSERT_GT(text.size(), size_t(12) << 20);
+  CollectingSink s = read_text(text);
+  ASSERT_EQ(s.header.metadata.comments.size(), 1u);
+  EXPECT_TRUE(s.header.metadata.comments[0] == comment);
+  ASSERT_EQ(s.n_vertices(), size_t(n));
+  ASSERT_EQ(s.n_faces(), size_t(n / 3));
+  bool ok = true;
+  for (int i = 0; i < n && ok; ++i) {
+    ok = s.positions[3 * i] == i + 0.5 && s.positions[3 * i + 1] == -double(i) &&
+         s.positions[3 * i + 2] == 0.25;
+  }
+  for (int f = 0; f < n / 3 && ok; ++f) {
+    ok = s.faces[f] ==
+         std::vector<uint64_t>{uint64_t(3 * f), uint64_t(3 * f + 1), uint64_t(3 * f + 2)};
+  }
+  EXPECT_TRUE(ok);
+}
+
 TEST(ObjRead, VertexColorsAndWeights) {
   CollectingSink s = read_text(
       "v 0 0 0 1 0.5 0\n"
@@ -266,6 +307,19 @@ TEST(ObjRead, NumberSyntax) {
       "f 1 2 3\n");
   EXPECT_TRUE(test::same_bits(
       s.positions, {1.5, -2500.0, 0.25, 1e-300, -0.0, 123456789.123456789, 0.1, 0.2, 0.3}));
+}
+
+TEST(ObjRead, AttributeValuesAreRoundedToFloat) {
+  CollectingSink s = read_text(
+      "v 0.123456789012 0 0 0.123456789012 0.5 1\nv 1 0 0\nv 0 1 0\n"
+      "vt 0.123456789012 0.1\nvn 0.1 0.2 0.3\nf 1/1/1 2/1/1 3/1/1\n");
+  EXPECT_EQ(s.positions[0], 0.123456789012);  // positions stay doubles
+  EXPECT_EQ(s.vertex_attrs[0][0], double(0.123456789012f));
+  EXPECT_EQ(s.corner_attrs[0][0], double(0.123456789012f));
+  EXPECT_EQ(s.corner_attrs[0][1], double(0.1f));
+  EXPECT_TRUE(
+      test::same_bits(std::vector<double>(s.corner_attrs[1].begin(), s.corner_attrs[1].begin() + 3),
+                      {double(0.1f), double(0.2f), double(0.3f)}));
 }
 
 TEST(ObjRead, InterleavedVerticesAndFacesKeepTheContract) {
@@ -505,25 +559,44 @@ struct HandStream : CollectingSink {
   void run(MeshSink& sink) const { test::replay(*this, sink); }
 };
 
-TEST(ObjWrite, FloatPrecisionWritesShortestFloats) {
+TEST(ObjWrite, PositionsReadBackAsTheSameDoubles) {
   HandStream m;
-  m.header.precision = Precision::Float32;
-  m.positions = {double(0.1f), double(1.5f), 0.1, 0, 0, 0, 1, 1, 1};
+  m.header.precision = Precision::Float32;  // not used: read_obj reads doubles
+  m.positions = {double(0.1f), double(1.5f), 0.1, 0, -0.0, 0, 1, 1, 1e-310};
   m.add_face({0, 1, 2});
   TempFile out("f32.obj");
   ObjWriter writer(out.path());
   m.run(writer);
-  // 0.1 is not a float: written with all its (double) digits.
-  EXPECT_EQ(out.read(), "v 0.1 1.5 0.1\nv 0 0 0\nv 1 1 1\nf 1 2 3\n");
+  EXPECT_EQ(out.read(), "v 0.10000000149011612 1.5 0.1\nv 0 -0 0\nv 1 1 1e-310\nf 1 2 3\n");
   CollectingSink back;
   read_obj(out.path(), back);
-  EXPECT_EQ(float(back.positions[0]), 0.1f);
-  EXPECT_EQ(back.positions[2], 0.1);
+  EXPECT_TRUE(test::same_bits(back.positions, m.positions));
+}
 
-  m.header.precision = Precision::Float64;
-  ObjWriter writer64(out.path());
-  m.run(writer64);
-  EXPECT_EQ(out.read(), "v 0.10000000149011612 1.5 0.1\nv 0 0 0\nv 1 1 1\nf 1 2 3\n");
+TEST(ObjWrite, FloatAttributesAreWrittenShortAndReadBackExactly) {
+  HandStream m;
+  m.header.metadata.vertex_attributes = {{"color", 3, ScalarType::Float32, {}}};
+  m.header.metadata.corner_attributes = {{"texcoord", 2, ScalarType::Float32, {}},
+                                         {"normal", 3, ScalarType::Float64, {}}};
+  m.positions = {0, 0, 0, 1, 0, 0, 0, 1, 0};
+  m.vertex_attrs = {{double(0.1f), double(0.2f), 0.3, 0, 0, 0, 1, 1, 1}};
+  m.add_face({0, 1, 2});
+  m.corner_attrs = {{double(0.7f), 0.7, 0, 0, 1, 1}, {double(0.6f), 0, 0, 0, 0, 1, 0, 0, 1}};
+  TempFile out("attrs.obj");
+  ObjWriter writer(out.path());
+  m.run(writer);
+  EXPECT_EQ(out.read(),
+            "v 0 0 0 0.1 0.2 0.3\nv 1 0 0 0 0 0\nv 0 1 0 1 1 1\n"
+            "vt 0.7 0.7\nvt 0 0\nvt 1 1\n"
+            "vn 0.6000000238418579 0 0\nvn 0 0 1\n"
+            "f 1/1/1 2/2/2 3/3/2\n");
+  CollectingSink back;
+  read_obj(out.path(), back);
+  // Floats come back exactly; 0.3 and 0.7 (not floats) rounded to float.
+  EXPECT_TRUE(test::same_bits(back.vertex_attrs[0],
+                              {double(0.1f), double(0.2f), double(0.3f), 0, 0, 0, 1, 1, 1}));
+  EXPECT_TRUE(test::same_bits(back.corner_attrs[0], {double(0.7f), double(0.7f), 0, 0, 1, 1}));
+  EXPECT_TRUE(test::same_bits(back.corner_attrs[1], {double(0.6f), 0, 0, 0, 0, 1, 0, 0, 1}));
 }
 
 TEST(ObjWrite, AttributesOtherThanObjCanHoldAreDroppedAndListed) {

@@ -267,6 +267,54 @@ TEST(StlRead, BatchesInterleaveAndKeepTheContract) {
   EXPECT_EQ(s.events, (std::vector<std::string>{"v 0 5", "v 5 3", "f 0 5", "f 5 5", "f 10 2"}));
 }
 
+/// A strip of n triangles (t, t+1, t+2) over the points (k, k % 2, 0).
+std::vector<Tri> strip(int n) {
+  std::vector<Tri> r;
+  for (int t = 0; t < n; ++t) {
+    Tri tri{{0, 0, t % 2 ? -1.0f : 1.0f}, {}};
+    for (int c = 0; c < 3; ++c) {
+      int k = t + c;
+      tri.v[3 * c] = float(k);
+      tri.v[3 * c + 1] = float(k % 2);
+      tri.v[3 * c + 2] = 0;
+    }
+    r.push_back(tri);
+  }
+  return r;
+}
+
+TEST(StlRead, LargeFilesCrossChunkAndBufferEnds) {
+  // 70000 triangles: more than one 64Ki-record binary chunk; the ascii form is over 4 MiB.
+  const int n = 70000;
+  TempFile bin("strip.stl"), text("strip_ascii.stl");
+  bin.write(binary_stl("strip", strip(n)));
+  CollectingSink a, b;
+  read_stl(bin.path(), a);
+  {
+    StlWriteOptions ascii;
+    ascii.binary = false;
+    StlWriter writer(text.path(), ascii);
+    read_stl(bin.path(), writer);
+  }
+  ASSERT_GT(std::filesystem::file_size(text.path()), uintmax_t(4) << 20);
+  read_stl(text.path(), b);
+  for (const CollectingSink* s : {&a, &b}) {
+    EXPECT_TRUE(s->errors.empty());
+    ASSERT_EQ(s->n_vertices(), size_t(n + 2));
+    ASSERT_EQ(s->n_faces(), size_t(n));
+    bool ok = true;
+    for (int k = 0; k < n + 2 && ok; ++k) {
+      ok = s->positions[3 * k] == k && s->positions[3 * k + 1] == k % 2;
+    }
+    for (int t = 0; t < n && ok; ++t) {
+      ok = s->faces[t] == std::vector<uint64_t>{uint64_t(t), uint64_t(t + 1), uint64_t(t + 2)};
+    }
+    EXPECT_TRUE(ok);
+  }
+  EXPECT_TRUE(test::same_bits(a.face_attrs[0], b.face_attrs[0]));
+  EXPECT_EQ(b.header.metadata.stl_header, "strip");
+}
+
 TEST(StlRead, ProgressAndCancel) {
   std::vector<double> seen;
   ReadOptions options;
