@@ -17,6 +17,11 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 add_compile_options(-Wall -Wextra)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+  # GCC 12 reports false buffer overflows in inlined std::vector/std::string code at -O3
+  # (GCC bugs 105329, 105545, 106199); keep them out of -Werror.
+  add_compile_options(-Wno-stringop-overflow -Wno-array-bounds -Wno-restrict)
+endif()
 if(MESHPIPE_WERROR)
   add_compile_options(-Werror)
 endif()

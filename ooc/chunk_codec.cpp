@@ -132,8 +132,8 @@ std::vector<uint8_t> encode_chunk(const Chunk& chunk, uint64_t* raw_bytes) {
   for (ElementKind k : kinds)
     for (auto& a : container(m, k).arrays()) {
       if (a->name().compare(0, 3, "mp:") == 0) continue;
-      SectionType st;
-      uint8_t comps;
+      SectionType st{};
+      uint8_t comps = 0;
       if (!property_layout(a->type(), &st, &comps))
         throw InvalidArgument("encode chunk " + std::to_string(chunk.id) + ": " + kind_prefix(k) +
                               a->name() +
@@ -179,8 +179,8 @@ std::vector<uint8_t> encode_chunk(const Chunk& chunk, uint64_t* raw_bytes) {
   for (ElementKind k : kinds)
     for (auto& a : container(m, k).arrays()) {
       if (a->name().compare(0, 3, "mp:") == 0) continue;
-      SectionType st;
-      uint8_t comps;
+      SectionType st{};
+      uint8_t comps = 0;
       property_layout(a->type(), &st, &comps);
       const std::string name = property_section_name(k, a->name());
       switch (a->type()) {

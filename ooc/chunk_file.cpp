@@ -31,7 +31,10 @@ void put(std::vector<uint8_t>& b, T v) {
   std::memcpy(b.data() + n, &v, sizeof(T));
 }
 void put_bytes(std::vector<uint8_t>& b, const void* p, size_t n) {
-  b.insert(b.end(), static_cast<const uint8_t*>(p), static_cast<const uint8_t*>(p) + n);
+  if (n == 0) return;
+  const size_t at = b.size();
+  b.resize(at + n);
+  std::memcpy(b.data() + at, p, n);
 }
 template <class T>
 T get(const uint8_t* p) {

@@ -238,7 +238,7 @@ ParseResult parse_number(std::string_view tok, ScalarType t, double* out) {
     if (d != std::floor(d)) return ParseResult::kNotANumber;
     value = d;
   }
-  double lo, hi;
+  double lo = 0, hi = 0;
   integer_range(t, &lo, &hi);
   if (value < lo || value > hi) return ParseResult::kOutOfRange;
   *out = value;
@@ -760,7 +760,7 @@ class PlyReader {
       }
       const ScalarType it = el.props[li].type;
       if (it == ScalarType::UInt8 || it == ScalarType::UInt16 || it == ScalarType::UInt32) {
-        double lo, hi;
+        double lo = 0, hi = 0;
         integer_range(it, &lo, &hi);
         strip_restart_ = static_cast<int64_t>(hi);
       }
@@ -1386,7 +1386,7 @@ struct PlyWriter::Impl {
     double x = normalize > 0 ? v * normalize : v;
     if (std::isnan(x)) invalid("NaN value for integer column '" + column + "'");
     x = std::round(x);
-    double lo, hi;
+    double lo = 0, hi = 0;
     integer_range(t, &lo, &hi);
     if (normalize > 0) {
       x = std::min(std::max(x, lo), hi);
@@ -1465,7 +1465,7 @@ struct PlyWriter::Impl {
   }
 
   static bool fits(uint64_t i, ScalarType t) {
-    double lo, hi;
+    double lo = 0, hi = 0;
     integer_range(t, &lo, &hi);
     if (t == ScalarType::Float32) return i <= (uint64_t(1) << 24);
     if (t == ScalarType::Float64) return i <= (uint64_t(1) << 53);

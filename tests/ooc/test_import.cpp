@@ -1,0 +1,322 @@
+// Out-of-core import: counts and traversal across seams equal to the in-core mesh of the same
+// file, import -> export round trips, verify, memory budget, cancellation and bad input.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <set>
+
+#include "core/memory.h"
+#include "ooc/chunked_mesh.h"
+#include "ooc/export.h"
+#include "ooc/importer.h"
+#include "ooc/mesh_io.h"
+#include "ooc/ply_io.h"
+#include "ooc/store.h"
+#include "ops/mesh_info.h"
+#include "tools/synth.h"
+
+namespace fs = std::filesystem;
+using namespace meshpipe;
+
+namespace {
+
+std::string tmp(const std::string& name) {
+  return (fs::temp_directory_path() / ("mp_imp_" + std::to_string(::getpid()) + "_" + name))
+      .string();
+}
+
+std::string synth_file(uint64_t faces, bool closed, uint64_t seed, const std::string& name) {
+  std::string p = tmp(name);
+  if (!fs::exists(p)) {
+    SynthOptions o;
+    o.faces = faces;
+    o.closed = closed;
+    o.seed = seed;
+    PlyWriter w(p);
+    synthesize_scan(w, o);
+  }
+  return p;
+}
+
+std::string bunny() {
+  return std::string(MESHPIPE_SHARED_DATA) + "/bunny.obj";
+}
+
+std::string import_fresh(const std::string& in, const std::string& name, uint32_t chunk_faces,
+                         uint64_t budget = 64 << 20) {
+  std::string store = tmp(name);
+  fs::remove_all(store);
+  ImportOptions o;
+  o.chunk_faces = chunk_faces;
+  o.memory_budget = budget;
+  import_mesh(in, store, o);
+  return store;
+}
+
+/// Compares the chunked mesh with the in-core mesh of the same file: counts, then for every
+/// `stride`-th vertex its neighbours, faces and boundary flag, and for every face halfedge of
+/// those faces the opposite across seams.
+void expect_same_topology(const std::string& file, const ChunkedMesh& cm, int stride) {
+  LoadResult in = load_mesh(file);
+  const HalfedgeMesh& m = in.mesh;
+  EXPECT_EQ(cm.n_vertices(), m.n_vertices());
+  EXPECT_EQ(cm.n_faces(), m.n_faces());
+  EXPECT_EQ(cm.n_edges(), m.n_edges());
+  size_t boundary = 0;
+  for (Edge e : m.edges()) boundary += m.is_boundary(e);
+  EXPECT_EQ(cm.n_boundary_edges(), boundary);
+
+  int64_t count = 0, checked = 0;
+  cm.for_each_vertex([&](Vertex v) {
+    if (count++ % stride) return;
+    ++checked;
+    const uint64_t g = cm.global_id(v);
+    ASSERT_LT(g, m.vertices_size());
+    Vertex iv = m.vertex_handle(static_cast<uint32_t>(g));
+    EXPECT_EQ(cm.position(v), m.position(iv));
+    std::set<uint64_t> a, b;
+    for (Vertex w : cm.vertices(v)) a.insert(cm.global_id(w));
+    for (Vertex w : m.vertices(iv)) b.insert(w.idx());
+    ASSERT_EQ(a, b) << "one-ring of vertex " << g;
+    EXPECT_EQ(cm.faces(v).size(), m.faces(iv).size()) << "faces of vertex " << g;
+    EXPECT_EQ(cm.is_boundary(v), m.is_boundary(iv)) << "boundary flag of vertex " << g;
+    for (Face f : cm.faces(v)) {
+      Halfedge h = cm.halfedge(f);
+      const Halfedge h0 = h;
+      do {
+        Halfedge o = cm.opposite_halfedge(h);
+        EXPECT_EQ(cm.global_id(cm.from_vertex(o)), cm.global_id(cm.to_vertex(h)));
+        EXPECT_EQ(cm.global_id(cm.to_vertex(o)), cm.global_id(cm.from_vertex(h)));
+        Halfedge ih =
+            m.find_halfedge(m.vertex_handle(static_cast<uint32_t>(cm.global_id(cm.from_vertex(h)))),
+                            m.vertex_handle(static_cast<uint32_t>(cm.global_id(cm.to_vertex(h)))));
+        ASSERT_TRUE(ih.is_valid());
+        EXPECT_EQ(cm.is_boundary(o), m.is_boundary(m.opposite_halfedge(ih)));
+        if (!cm.is_boundary(o)) {
+          EXPECT_EQ(cm.opposite_halfedge(o), h);
+        }
+        h = cm.next_halfedge(h);
+      } while (h != h0);
+    }
+  });
+  EXPECT_GT(checked, 10);
+}
+
+/// Faces as sorted lists of vertex positions (rotation-normalized), for comparing meshes up to
+/// vertex renumbering.
+std::vector<std::vector<std::array<double, 3>>> face_set(const HalfedgeMesh& m) {
+  std::vector<std::vector<std::array<double, 3>>> out;
+  for (Face f : m.faces()) {
+    std::vector<std::array<double, 3>> p;
+    for (Vertex v : m.vertices(f)) {
+      const Vec3& x = m.position(v);
+      p.push_back({x[0], x[1], x[2]});
+    }
+    std::rotate(p.begin(), std::min_element(p.begin(), p.end()), p.end());
+    out.push_back(p);
+  }
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+}  // namespace
+
+TEST(Import, BunnyCountsAndSeamTraversalEqualInCore) {
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  std::string store = import_fresh(bunny(), "bunny.mps", 4096);
+  ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
+  EXPECT_GT(cm.n_chunks(), 10u);
+  EXPECT_EQ(cm.n_vertices(), 35947u);
+  EXPECT_EQ(cm.n_faces(), 69451u);
+  EXPECT_EQ(cm.n_edges(), 104288u);
+  EXPECT_EQ(cm.n_boundary_edges(), 223u);
+  expect_same_topology(bunny(), cm, 7);
+  MeshInfo info = store_info(store, 8 << 20);
+  EXPECT_EQ(info.referenced_vertices, 34834u);
+  EXPECT_EQ(info.boundary_loops, 5u);
+  EXPECT_GT(info.seam_vertices, 0u);
+  EXPECT_TRUE(verify_store(store).ok());
+}
+
+TEST(Import, SyntheticManyChunksUnderEvictingBudget) {
+  const std::string in = synth_file(100000, true, 5, "synth100k.ply");
+  std::string store = import_fresh(in, "synth.mps", 1000, 16 << 20);
+  ChunkedMesh cm = ChunkedMesh::open(store, 3 << 20);  // a few chunks at a time
+  EXPECT_GT(cm.n_chunks(), 60u);
+  expect_same_topology(in, cm, 97);
+  CacheStats s = cm.cache()->stats();
+  EXPECT_GT(s.evictions, 0u);
+  EXPECT_LE(s.peak_resident_bytes, s.budget_bytes);
+  VerifyReport v = verify_store(store);
+  EXPECT_TRUE(v.ok()) << (v.problems.empty() ? "" : v.problems.front());
+}
+
+TEST(Import, ExportRoundTripsEveryFormat) {
+  const std::string in = synth_file(20000, false, 9, "synth20k_open.ply");
+  std::string store = import_fresh(in, "rt.mps", 700);
+  LoadResult orig = load_mesh(in);
+  for (const char* ext : {"ply", "obj", "stl"}) {
+    const std::string out = tmp(std::string("rt_out.") + ext);
+    ExportOptions eo;
+    eo.memory_budget = 4 << 20;
+    ExportReport r = export_store(store, out, eo);
+    LoadResult back = load_mesh(out);
+    EXPECT_EQ(r.faces, orig.mesh.n_faces()) << ext;
+    EXPECT_EQ(face_set(back.mesh), face_set(orig.mesh)) << ext;
+    if (std::string(ext) != "stl") {  // STL drops unreferenced vertices
+      EXPECT_EQ(back.mesh.n_vertices(), orig.mesh.n_vertices()) << ext;
+      auto a = back.mesh.positions(), b = orig.mesh.positions();
+      auto key = [](const Vec3& x) { return std::array<double, 3>{x[0], x[1], x[2]}; };
+      std::vector<std::array<double, 3>> ka, kb;
+      for (auto& x : a) ka.push_back(key(x));
+      for (auto& x : b) kb.push_back(key(x));
+      std::sort(ka.begin(), ka.end());
+      std::sort(kb.begin(), kb.end());
+      EXPECT_EQ(ka, kb) << ext;
+    }
+  }
+}
+
+TEST(Import, ObjAttributesAreCarried) {
+  // Vertex colors and per-corner texture coordinates survive import -> export.
+  std::string obj;
+  const int n = 30;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i)
+      obj += "v " + std::to_string(i) + " " + std::to_string(j) + " 0 " +
+             std::to_string(i / double(n)) + " 0.5 " + std::to_string(j / double(n)) + "\n";
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i)
+      obj += "vt " + std::to_string(i / double(n)) + " " + std::to_string(j / double(n)) + "\n";
+  auto id = [&](int i, int j) { return std::to_string(j * (n + 1) + i + 1); };
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i)
+      obj += "f " + id(i, j) + "/" + id(i, j) + " " + id(i + 1, j) + "/" + id(i + 1, j) + " " +
+             id(i + 1, j + 1) + "/" + id(i + 1, j + 1) + " " + id(i, j + 1) + "/" + id(i, j + 1) +
+             "\n";
+  const std::string in = tmp("attr.obj");
+  std::ofstream(in) << obj;
+  std::string store = import_fresh(in, "attr.mps", 100);
+  const std::string out = tmp("attr_out.obj");
+  export_store(store, out);
+  LoadResult a = load_mesh(in), b = load_mesh(out);
+  EXPECT_EQ(face_set(a.mesh), face_set(b.mesh));
+  auto ca = a.mesh.get_vertex_property<Vec3>("color");
+  auto cb = b.mesh.get_vertex_property<Vec3>("color");
+  auto ta = a.mesh.get_halfedge_property<Vec2>("texcoord");
+  auto tb = b.mesh.get_halfedge_property<Vec2>("texcoord");
+  ASSERT_TRUE(ca && cb && ta && tb);
+  // Per position: the same color; per corner (face position list + corner): the same uv.
+  std::map<std::array<double, 3>, Vec3> colors;
+  for (Vertex v : a.mesh.vertices()) {
+    const Vec3& p = a.mesh.position(v);
+    colors[{p[0], p[1], p[2]}] = ca[v];
+  }
+  for (Vertex v : b.mesh.vertices()) {
+    const Vec3& p = b.mesh.position(v);
+    EXPECT_EQ(cb[v], (colors[{p[0], p[1], p[2]}]));
+  }
+  std::map<std::array<double, 6>, Vec2> uv;
+  auto corner_key = [](const HalfedgeMesh& m, Halfedge h) {
+    const Vec3 &p = m.position(m.to_vertex(h)), &q = m.position(m.from_vertex(h));
+    return std::array<double, 6>{p[0], p[1], p[2], q[0], q[1], q[2]};
+  };
+  for (Halfedge h : a.mesh.halfedges())
+    if (!a.mesh.is_boundary(h)) uv[corner_key(a.mesh, h)] = ta[h];
+  for (Halfedge h : b.mesh.halfedges()) {
+    if (!b.mesh.is_boundary(h)) {
+      EXPECT_EQ(tb[h], uv[corner_key(b.mesh, h)]);
+    }
+  }
+}
+
+TEST(Import, PeakMemoryFollowsTheBudget) {
+  // A mesh whose decoded halfedge form is several times the budget, imported in a child
+  // process whose peak RSS growth is measured.
+  const std::string in = synth_file(600000, true, 3, "synth600k.ply");
+  const std::string store = tmp("budget.mps");
+  fs::remove_all(store);
+  const uint64_t budget = 24ull << 20;
+  int pipefd[2];
+  ASSERT_EQ(::pipe(pipefd), 0);
+  pid_t pid = ::fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    ::close(pipefd[0]);
+    uint64_t growth = ~uint64_t(0);
+    try {
+      reset_peak_rss();
+      const uint64_t before = current_rss_bytes();
+      ImportOptions o;
+      o.memory_budget = budget;
+      o.chunk_faces = 16384;
+      import_mesh(in, store, o);
+      growth = peak_rss_bytes() - before;
+    } catch (...) {
+    }
+    ssize_t w = ::write(pipefd[1], &growth, sizeof growth);
+    (void)w;
+    ::_exit(0);
+  }
+  ::close(pipefd[1]);
+  uint64_t growth = 0;
+  ASSERT_EQ(::read(pipefd[0], &growth, sizeof growth), ssize_t(sizeof growth));
+  ::close(pipefd[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  ASSERT_NE(growth, ~uint64_t(0)) << "import failed in the child";
+  // The in-core mesh of this file takes far more than the budget...
+  const uint64_t incore = 600000ull * 300;
+  EXPECT_GT(incore, 5 * budget);
+  // ...while the import stays within the budget plus a constant for buffers and the runtime.
+  EXPECT_LT(growth, budget + (48ull << 20)) << "peak RSS growth " << growth;
+  ChunkedMesh cm = ChunkedMesh::open(store, budget);
+  EXPECT_GE(cm.n_faces(), 594000u);
+}
+
+TEST(Import, CancelAndBadInputLeaveNoStore) {
+  const std::string in = synth_file(20000, true, 1, "synth20k.ply");
+  const std::string store = tmp("cancel.mps");
+  fs::remove_all(store);
+  ImportOptions o;
+  o.chunk_faces = 1000;
+  int calls = 0;
+  o.progress = [&](double) { return ++calls < 5; };
+  EXPECT_THROW(import_mesh(in, store, o), Cancelled);
+  EXPECT_FALSE(fs::exists(store));
+  EXPECT_FALSE(fs::exists(store + ".import-tmp"));
+
+  const std::string bad = tmp("bad.obj");
+  std::ofstream(bad) << "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 9\n";
+  EXPECT_THROW(import_mesh(bad, store, {}), FormatError);
+  EXPECT_FALSE(fs::exists(store));
+  EXPECT_THROW(import_mesh(in, fs::temp_directory_path().string(), {}), InvalidArgument);
+}
+
+TEST(Import, ModifyChunksInParallelAndCommit) {
+  const std::string in = synth_file(20000, true, 1, "synth20k.ply");
+  std::string store = import_fresh(in, "modify.mps", 1500);
+  uint64_t generation = 0;
+  {
+    ChunkedMesh cm = ChunkedMesh::open(store, 2 << 20);  // forces write-back on eviction
+    generation = cm.manifest()->generation;
+    cm.for_each_chunk_mut([](Chunk& c) {
+      for (Vertex v : c.mesh.vertices()) c.mesh.position(v)[2] += 1.0;
+    });
+    cm.commit();
+  }
+  ChunkedMesh back = ChunkedMesh::open(store, 2 << 20);
+  EXPECT_EQ(back.manifest()->generation, generation + 1);
+  LoadResult orig = load_mesh(in);
+  back.for_each_vertex([&](Vertex v) {
+    const Vec3 p = orig.mesh.position(orig.mesh.vertex_handle(uint32_t(back.global_id(v))));
+    EXPECT_EQ(back.position(v), Vec3(p[0], p[1], p[2] + 1.0));
+  });
+  EXPECT_TRUE(verify_store(store).ok());
+}
