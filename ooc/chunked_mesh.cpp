@@ -121,18 +121,18 @@ int chunk_concurrency(const ChunkedMesh& m, ChunkCache* cache) {
 }
 }  // namespace
 
-void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
-                                 const ProgressFn& progress) const {
-  const uint32_t n = static_cast<uint32_t>(n_chunks());
+namespace {
+/// Runs `body(c)` for every chunk id in parallel within `concurrency`, reporting progress.
+void run_chunks(uint32_t n, int concurrency, const std::function<void(uint32_t)>& body,
+                const ProgressFn& progress) {
   std::atomic<uint32_t> done{0};
   std::atomic<bool> cancel{false};
   std::mutex pm;
-  tbb::task_arena arena(chunk_concurrency(*this, impl_->cache.get()));
+  tbb::task_arena arena(concurrency);
   arena.execute([&] {
     tbb::parallel_for(uint32_t(0), n, [&](uint32_t c) {
       if (cancel) return;
-      Pin p = pin(c);
-      fn(*p);
+      body(c);
       const uint32_t d = ++done;
       if (progress) {
         std::lock_guard<std::mutex> lock(pm);
@@ -142,27 +142,28 @@ void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
   });
   if (cancel) throw Cancelled();
 }
+}  // namespace
+
+void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
+                                 const ProgressFn& progress) const {
+  run_chunks(
+      static_cast<uint32_t>(n_chunks()), chunk_concurrency(*this, impl_->cache.get()),
+      [&](uint32_t c) {
+        Pin p = pin(c);
+        fn(*p);
+      },
+      progress);
+}
 
 void ChunkedMesh::for_each_chunk_mut(const std::function<void(Chunk&)>& fn,
                                      const ProgressFn& progress) {
-  const uint32_t n = static_cast<uint32_t>(n_chunks());
-  std::atomic<uint32_t> done{0};
-  std::atomic<bool> cancel{false};
-  std::mutex pm;
-  tbb::task_arena arena(chunk_concurrency(*this, impl_->cache.get()));
-  arena.execute([&] {
-    tbb::parallel_for(uint32_t(0), n, [&](uint32_t c) {
-      if (cancel) return;
-      Pin p = pin(c);
-      fn(p.mutable_chunk());
-      const uint32_t d = ++done;
-      if (progress) {
-        std::lock_guard<std::mutex> lock(pm);
-        if (!progress(double(d) / n)) cancel = true;
-      }
-    });
-  });
-  if (cancel) throw Cancelled();
+  run_chunks(
+      static_cast<uint32_t>(n_chunks()), chunk_concurrency(*this, impl_->cache.get()),
+      [&](uint32_t c) {
+        Pin p = pin(c);
+        fn(p.mutable_chunk());
+      },
+      progress);
 }
 
 void ChunkedMesh::commit() {
