@@ -211,10 +211,33 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   // Fan of each corner, kept for vertices that stay joined over several fans.
   std::vector<uint32_t> fan_of;
   if (keep_fans) fan_of.resize(H);
+  // A kept vertex keeps its open fans (they may continue in a neighbour chunk); a closed fan
+  // of it (a full cone, no boundary) cannot be linked to the others and gets its own copy,
+  // unless the vertex has only closed fans.
+  std::vector<uint8_t> fan_open, has_open;
+  if (keep_fans) {
+    fan_open.assign(H, 0);
+    has_open.assign(nv0, 0);
+    for (uint32_t c = 0; c < H; ++c)
+      if (twin[c] == kNone || twin[cprev[c]] == kNone) fan_open[fans.find(c)] = 1;
+    for (uint32_t c = 0; c < H; ++c)
+      if (fan_open[fans.find(c)]) has_open[cv[c]] = 1;
+  }
+  auto is_kept = [&](uint32_t v) { return keep_fans && v < keep_fans->size() && (*keep_fans)[v]; };
   for (uint32_t c = 0; c < H; ++c) {
     const uint32_t v = cv[c], root = fans.find(c);
     if (keep_fans) fan_of[c] = root;
-    if (keep_fans && v < keep_fans->size() && (*keep_fans)[v]) continue;
+    if (is_kept(v) && has_open[v]) {
+      if (fan_open[root]) continue;  // stays joined in v
+      auto [it, inserted] = extra.try_emplace(root, 0u);
+      if (inserted) {
+        it->second = static_cast<uint32_t>(nv0 + origin.size());
+        origin.push_back(v);
+        split[v] = 1;
+      }
+      cv[c] = it->second;
+      continue;
+    }
     if (first_root[v] == kNone) {
       first_root[v] = root;
     } else if (first_root[v] != root) {

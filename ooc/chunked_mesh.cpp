@@ -117,7 +117,8 @@ int chunk_concurrency(const ChunkedMesh& m, ChunkCache* cache) {
   uint64_t biggest = 1;
   for (auto& c : m.manifest()->chunks) biggest = std::max<uint64_t>(biggest, c.raw_bytes);
   // Decoded chunks take about twice their raw section bytes.
-  return static_cast<int>(std::clamp<uint64_t>(cache->budget() / (2 * biggest), 1, hw));
+  // A pass may hold up to three pins per thread (its chunk and neighbours it looks up).
+  return static_cast<int>(std::clamp<uint64_t>(cache->budget() / (6 * biggest), 1, hw));
 }
 }  // namespace
 
@@ -220,11 +221,43 @@ Vec3 ChunkedMesh::position(Vertex v) const {
   return pin(v.chunk())->mesh.position(v);
 }
 
-Halfedge ChunkedMesh::next_halfedge(Halfedge h) const {
-  return pin(h.chunk())->mesh.next_halfedge(h);
+namespace {
+/// Walks a true mesh boundary across chunk seams. `x` is the local next (or prev) of a
+/// boundary halfedge; while it is a border halfedge, the walk continues around the shared
+/// vertex in the neighbour chunks (rotate(face halfedge) gives the next halfedge around it)
+/// until it meets a true boundary halfedge.
+template <class Rotate>
+Halfedge continue_boundary(const ChunkedMesh& m, Halfedge x, Rotate rotate) {
+  for (int guard = 0; guard < (1 << 20); ++guard) {
+    auto p = m.pin(x.chunk());
+    if (p->mesh.is_boundary(x)) {
+      const int64_t b = p->seams.find_border(x.idx());
+      if (b < 0) return x;  // a true boundary halfedge
+      x = Halfedge(p->seams.twin_chunk[b], p->seams.twin_halfedge[b]);
+    }
+    auto q = m.pin(x.chunk());
+    x = rotate(q->mesh, x);
+  }
+  throw CorruptError("", x.chunk(), "seams", "boundary walk around a seam vertex does not end");
 }
+}  // namespace
+
+Halfedge ChunkedMesh::next_halfedge(Halfedge h) const {
+  Pin p = pin(h.chunk());
+  const Halfedge x = p->mesh.next_halfedge(h);
+  if (!p->mesh.is_boundary(h)) return x;  // face loops stay in their chunk
+  return continue_boundary(*this, x, [](const HalfedgeMesh& m, Halfedge y) {
+    return m.opposite_halfedge(m.prev_halfedge(y));
+  });
+}
+
 Halfedge ChunkedMesh::prev_halfedge(Halfedge h) const {
-  return pin(h.chunk())->mesh.prev_halfedge(h);
+  Pin p = pin(h.chunk());
+  const Halfedge x = p->mesh.prev_halfedge(h);
+  if (!p->mesh.is_boundary(h)) return x;
+  return continue_boundary(*this, x, [](const HalfedgeMesh& m, Halfedge y) {
+    return m.opposite_halfedge(m.next_halfedge(y));
+  });
 }
 
 Halfedge ChunkedMesh::opposite_halfedge(Halfedge h) const {

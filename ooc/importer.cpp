@@ -320,7 +320,8 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
   const uint64_t budget = opt.memory_budget ? opt.memory_budget : default_memory_budget();
   const uint32_t chunk_faces = std::max<uint32_t>(opt.chunk_faces, 64);
   std::string tmp = opt.tmp_dir.empty() ? store_path + ".import-tmp" : opt.tmp_dir;
-  tmp += "/meshpipe-import-" + std::to_string(::getpid());
+  static std::atomic<uint64_t> import_counter{0};
+  tmp += "/meshpipe-import-" + std::to_string(::getpid()) + "-" + std::to_string(import_counter++);
 
   ImportReport rep;
   auto report = [&](double f) {
@@ -401,8 +402,18 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       SeqReader fr(fpath);
       FaceRecord f;
       std::vector<char> buf;
+      std::vector<uint64_t> sorted_idx;
       for (uint64_t i = 0; i < nf; ++i) {
         read_face(fr, f, fcomp, ccomp);
+        // A face with a repeated index cannot be built: drop it here, so that it marks no
+        // vertex as used by its leaf.
+        sorted_idx = f.idx;
+        std::sort(sorted_idx.begin(), sorted_idx.end());
+        if (f.arity < 3 ||
+            std::adjacent_find(sorted_idx.begin(), sorted_idx.end()) != sorted_idx.end()) {
+          ++rep.degenerate_faces;
+          continue;
+        }
         const uint32_t leaf = tree.leaf(centroid(pos, f));
         for (uint64_t v : f.idx) {
           uint32_t e;
@@ -441,6 +452,8 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       }
       leafs.flush();
     }
+    // The paged file only holds pages that were written: give it one word per vertex.
+    fs::resize_file(lpath, nv * 4);
     buckets.finish();
     temp_bytes += buckets.bytes() + nv * 4;
     fs::remove(fpath);  // routed: the face spool is no longer needed
@@ -634,10 +647,10 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         if (cancel) return;
         auto chunk = build_leaf(c, &summaries[c]);
         const uint64_t b = chunk->memory_bytes();
-        if (kept_bytes + b <= budget / 3) {
-          kept_bytes += b;
+        if (kept_bytes.fetch_add(b) + b <= budget / 3) {
           kept[c] = std::move(chunk);
         } else {
+          kept_bytes.fetch_sub(b);
           // Spill the built chunk (encoded, compressed) instead of building it again later.
           std::vector<uint8_t> bytes = encode_chunk(*chunk);
           std::lock_guard<std::mutex> lock(spill_mutex);
@@ -764,7 +777,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     if (cancel) throw Cancelled();
 
     for (auto& s : summaries) {
-      rep.degenerate_faces += s.build.degenerate_faces;
+      rep.degenerate_faces += s.build.degenerate_faces;  // none left after routing
       rep.nonmanifold_edges += s.build.nonmanifold_edges;
       rep.split_vertices += s.build.split_vertices;
     }
@@ -809,10 +822,12 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     }
     lap("write");
     store.commit();
+    created_store = false;  // committed: from here on, an error must not remove it
     rep.temp_bytes = temp_bytes;
-    fs::remove_all(tmp);
-    if (opt.tmp_dir.empty()) fs::remove_all(store_path + ".import-tmp");
-    report(1.0);
+    std::error_code ec;
+    fs::remove_all(tmp, ec);
+    if (opt.tmp_dir.empty()) fs::remove_all(store_path + ".import-tmp", ec);
+    if (opt.progress) opt.progress(1.0);
   } catch (...) {
     std::error_code ec;
     fs::remove_all(tmp, ec);

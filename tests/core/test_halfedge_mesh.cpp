@@ -443,3 +443,21 @@ TEST(BuildFromPolygons, KeptVertexJoinsItsFans) {
   EXPECT_EQ(m.faces(m.vertex_handle(0)).size(), 2u);
   EXPECT_EQ(m.valence(m.vertex_handle(0)), 4u);
 }
+
+TEST(BuildFromPolygons, KeptVertexSplitsOffAClosedFan) {
+  // Vertex 0 has an open fan (one triangle) and a closed cone (a tetrahedron around it):
+  // the cone cannot join the open fan's cycle and becomes its own copy.
+  HalfedgeMesh m = with_vertices(6);
+  Soup s;
+  s.face({0, 1, 2});  // open fan
+  s.face({0, 3, 4});  // closed cone 0-3-4-5 (tetrahedron)
+  s.face({0, 4, 5});
+  s.face({0, 5, 3});
+  s.face({3, 5, 4});
+  std::vector<uint8_t> keep{1, 0, 0, 0, 0, 0};
+  BuildReport r = m.build_from_polygons(s.offsets.data(), s.indices.data(), s.n(), nullptr, &keep);
+  expect_valid(m);
+  EXPECT_EQ(r.vertices_added, 1u);
+  EXPECT_EQ(m.faces(m.vertex_handle(0)).size(), 1u);
+  EXPECT_EQ(m.faces(m.vertex_handle(6)).size(), 3u);
+}

@@ -320,3 +320,89 @@ TEST(Import, ModifyChunksInParallelAndCommit) {
   });
   EXPECT_TRUE(verify_store(store).ok());
 }
+
+TEST(Import, PointCloudTrailingVerticesAndDegenerateFaces) {
+  // No faces at all: every vertex is kept, as isolated vertices.
+  const std::string cloud = tmp("cloud.obj");
+  {
+    std::ofstream f(cloud);
+    for (int i = 0; i < 30000; ++i) f << "v " << i % 173 << " " << i / 173 << " " << i % 7 << "\n";
+  }
+  std::string store = import_fresh(cloud, "cloud.mps", 1000);
+  ChunkedMesh cm = ChunkedMesh::open(store);
+  EXPECT_EQ(cm.n_vertices(), 30000u);
+  EXPECT_EQ(cm.n_faces(), 0u);
+  EXPECT_TRUE(verify_store(store).ok());
+
+  // A grid with faces that repeat an index and 20000 trailing unreferenced vertices.
+  const std::string grid = tmp("grid_degenerate.obj");
+  {
+    std::ofstream f(grid);
+    const int n = 40;
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i) f << "v " << i << " " << j << " 0\n";
+    auto id = [&](int i, int j) { return j * (n + 1) + i + 1; };
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        f << "f " << id(i, j) << " " << id(i + 1, j) << " " << id(i + 1, j + 1) << "\n";
+        f << "f " << id(i, j) << " " << id(i + 1, j + 1) << " " << id(i, j + 1) << "\n";
+        if ((i + j) % 9 == 0)
+          f << "f " << id(i, j) << " " << id(i, j) << " " << id(i + 1, j) << "\n";
+      }
+    for (int k = 0; k < 20000; ++k) f << "v 100 " << k << " 1\n";
+  }
+  std::string s2 = import_fresh(grid, "grid_degenerate.mps", 300);
+  ChunkedMesh g = ChunkedMesh::open(s2, 8 << 20);
+  LoadResult in = load_mesh(grid);
+  EXPECT_EQ(g.n_vertices(), in.mesh.n_vertices());
+  EXPECT_EQ(g.n_faces(), in.mesh.n_faces());
+  MeshInfo info = store_info(s2);
+  EXPECT_EQ(info.referenced_vertices, in.build.referenced_vertices);
+  EXPECT_EQ(info.boundary_loops, 1u);
+  expect_same_topology(grid, g, 5);
+  EXPECT_TRUE(verify_store(s2).ok());
+}
+
+TEST(Import, BoundaryWalkCrossesSeams) {
+  // Walking the outer boundary of an open patch cut into many chunks with next_halfedge
+  // visits every boundary edge once and comes back, never stopping at a chunk border.
+  const std::string in = synth_file(20000, false, 4, "synth20k_open_b.ply");
+  std::string store = import_fresh(in, "walk.mps", 500);
+  ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
+  LoadResult ref = load_mesh(in);
+  // Find a true boundary halfedge of the chunked mesh, and the length of its loop in core.
+  Halfedge start;
+  cm.for_each_face([&](Face f) {
+    if (start.is_valid()) return;
+    Halfedge h = cm.halfedge(f);
+    for (int k = 0; k < 3; ++k, h = cm.next_halfedge(h)) {
+      Halfedge o = cm.opposite_halfedge(h);
+      if (cm.is_boundary(o)) {
+        start = o;
+        return;
+      }
+    }
+  });
+  ASSERT_TRUE(start.is_valid());
+  Halfedge ih =
+      ref.mesh.find_halfedge(ref.mesh.vertex_handle(uint32_t(cm.global_id(cm.from_vertex(start)))),
+                             ref.mesh.vertex_handle(uint32_t(cm.global_id(cm.to_vertex(start)))));
+  ASSERT_TRUE(ih.is_valid() && ref.mesh.is_boundary(ih));
+  size_t loop = 0;
+  Halfedge x = ih;
+  do {
+    ++loop;
+    x = ref.mesh.next_halfedge(x);
+  } while (x != ih);
+  size_t n = 0;
+  Halfedge y = start, iy = ih;
+  do {
+    ASSERT_TRUE(cm.is_boundary(y));
+    EXPECT_EQ(cm.global_id(cm.from_vertex(y)), ref.mesh.from_vertex(iy).idx());
+    EXPECT_EQ(cm.prev_halfedge(cm.next_halfedge(y)), y);
+    y = cm.next_halfedge(y);
+    iy = ref.mesh.next_halfedge(iy);
+    ASSERT_LE(++n, loop);
+  } while (y != start);
+  EXPECT_EQ(n, loop);
+}
