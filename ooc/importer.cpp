@@ -495,10 +495,10 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         offsets.push_back(gidx.size());
         const size_t fb = fattr.size(), cb = cattr.size();
         fattr.resize(fb + fcomp);
-        std::memcpy(fattr.data() + fb, data.data() + at, fcomp * 8);
+        if (fcomp) std::memcpy(fattr.data() + fb, data.data() + at, fcomp * 8);
         at += fcomp * 8;
         cattr.resize(cb + ccomp * arity);
-        std::memcpy(cattr.data() + cb, data.data() + at, ccomp * arity * 8);
+        if (ccomp) std::memcpy(cattr.data() + cb, data.data() + at, ccomp * arity * 8);
         at += ccomp * arity * 8;
       }
       data = std::vector<char>();
