@@ -329,42 +329,43 @@ class HalfedgeMesh {
   void import_connectivity(const MeshConnectivity& c);
 
   // ---------------------------------------------------------------- properties
-#define MESHPIPE_PROPS(Kind, kind, container)                                            \
-  template <class T>                                                                     \
-  Property<Kind, T> add_##kind##_property(const std::string& name, const T& def = zero_value<T>()) { \
-    return Property<Kind, T>(container.add<T>(check_name(name), def));                   \
-  }                                                                                      \
-  template <class T>                                                                     \
-  Property<Kind, T> get_##kind##_property(const std::string& name) const {               \
-    return Property<Kind, T>(container.get<T>(name));                                    \
-  }                                                                                      \
-  template <class T>                                                                     \
-  Property<Kind, T> kind##_property(const std::string& name, const T& def = zero_value<T>()) {       \
-    return Property<Kind, T>(container.get_or_add<T>(check_name(name), def));            \
-  }                                                                                      \
-  template <class T>                                                                     \
-  bool has_##kind##_property(const std::string& name) const {                            \
-    return container.get<T>(name) != nullptr;                                            \
-  }                                                                                      \
-  bool has_##kind##_property(const std::string& name) const {                            \
-    return container.find(name) != nullptr;                                              \
-  }                                                                                      \
-  template <class T>                                                                     \
-  bool remove_##kind##_property(const Property<Kind, T>& p) {                            \
-    return p && container.remove(check_name(p.name()));                                  \
-  }                                                                                      \
-  bool remove_##kind##_property(const std::string& name) {                               \
-    return container.remove(check_name(name));                                           \
-  }                                                                                      \
-  /** User-visible property names (internal "mp:" ones hidden). */                       \
-  std::vector<std::string> kind##_properties() const {                                   \
-    return user_names(container);                                                        \
-  }                                                                                      \
-  const PropertyContainer& kind##_property_container() const {                           \
-    return container;                                                                    \
-  }                                                                                      \
-  PropertyContainer& kind##_property_container() {                                       \
-    return container;                                                                    \
+#define MESHPIPE_PROPS(Kind, kind, container)                                                  \
+  template <class T>                                                                           \
+  Property<Kind, T> add_##kind##_property(const std::string& name,                             \
+                                          const T& def = zero_value<T>()) {                    \
+    return Property<Kind, T>(container.add<T>(check_name(name), def));                         \
+  }                                                                                            \
+  template <class T>                                                                           \
+  Property<Kind, T> get_##kind##_property(const std::string& name) const {                     \
+    return Property<Kind, T>(container.get<T>(name));                                          \
+  }                                                                                            \
+  template <class T>                                                                           \
+  Property<Kind, T> kind##_property(const std::string& name, const T& def = zero_value<T>()) { \
+    return Property<Kind, T>(container.get_or_add<T>(check_name(name), def));                  \
+  }                                                                                            \
+  template <class T>                                                                           \
+  bool has_##kind##_property(const std::string& name) const {                                  \
+    return container.get<T>(name) != nullptr;                                                  \
+  }                                                                                            \
+  bool has_##kind##_property(const std::string& name) const {                                  \
+    return container.find(name) != nullptr;                                                    \
+  }                                                                                            \
+  template <class T>                                                                           \
+  bool remove_##kind##_property(const Property<Kind, T>& p) {                                  \
+    return p && container.remove(check_name(p.name()));                                        \
+  }                                                                                            \
+  bool remove_##kind##_property(const std::string& name) {                                     \
+    return container.remove(check_name(name));                                                 \
+  }                                                                                            \
+  /** User-visible property names (internal "mp:" ones hidden). */                             \
+  std::vector<std::string> kind##_properties() const {                                         \
+    return user_names(container);                                                              \
+  }                                                                                            \
+  const PropertyContainer& kind##_property_container() const {                                 \
+    return container;                                                                          \
+  }                                                                                            \
+  PropertyContainer& kind##_property_container() {                                             \
+    return container;                                                                          \
   }
 
   MESHPIPE_PROPS(Vertex, vertex, vprops_)

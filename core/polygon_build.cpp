@@ -224,30 +224,25 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
       if (fan_open[fans.find(c)]) has_open[cv[c]] = 1;
   }
   auto is_kept = [&](uint32_t v) { return keep_fans && v < keep_fans->size() && (*keep_fans)[v]; };
+  // Corner c of vertex v moves to the copy made for its fan (made at the fan's first corner).
+  auto move_to_copy = [&](uint32_t c, uint32_t v, uint32_t root) {
+    auto [it, inserted] = extra.try_emplace(root, 0u);
+    if (inserted) {
+      it->second = static_cast<uint32_t>(nv0 + origin.size());
+      origin.push_back(v);
+      split[v] = 1;
+    }
+    cv[c] = it->second;
+  };
   for (uint32_t c = 0; c < H; ++c) {
     const uint32_t v = cv[c], root = fans.find(c);
     if (keep_fans) fan_of[c] = root;
     if (is_kept(v) && has_open[v]) {
-      if (fan_open[root]) continue;  // stays joined in v
-      auto [it, inserted] = extra.try_emplace(root, 0u);
-      if (inserted) {
-        it->second = static_cast<uint32_t>(nv0 + origin.size());
-        origin.push_back(v);
-        split[v] = 1;
-      }
-      cv[c] = it->second;
-      continue;
-    }
-    if (first_root[v] == kNone) {
+      if (!fan_open[root]) move_to_copy(c, v, root);  // open fans stay joined in v
+    } else if (first_root[v] == kNone) {
       first_root[v] = root;
     } else if (first_root[v] != root) {
-      auto [it, inserted] = extra.try_emplace(root, 0u);
-      if (inserted) {
-        it->second = static_cast<uint32_t>(nv0 + origin.size());
-        origin.push_back(v);
-        split[v] = 1;
-      }
-      cv[c] = it->second;
+      move_to_copy(c, v, root);
     }
   }
   for (size_t v = 0; v < nv0; ++v) r.split_vertices += split[v];

@@ -41,8 +41,10 @@ constexpr PropertyType property_type_of() {
 /// leaves its vectors uninitialized otherwise), T{} for other types.
 template <class T>
 T zero_value() {
-  if constexpr (std::is_base_of_v<Eigen::MatrixBase<T>, T>) return T::Zero();
-  else return T{};
+  if constexpr (std::is_base_of_v<Eigen::MatrixBase<T>, T>)
+    return T::Zero();
+  else
+    return T{};
 }
 
 /// Name of a property type ("int", "float", "double", "vec2", "vec3", "vec4", "other").

@@ -86,8 +86,10 @@ MeshInfo store_info(const std::string& store_path, uint64_t budget, const Progre
         for (Face f : hm.faces()) {
           uint32_t first = Handle::kInvalidIndex;
           for (Vertex v : hm.vertices(f)) {
-            if (first == Handle::kInvalidIndex) first = find(v.idx());
-            else parent[find(v.idx())] = first = find(first);
+            if (first == Handle::kInvalidIndex)
+              first = find(v.idx());
+            else
+              parent[find(v.idx())] = first = find(first);
           }
         }
         std::vector<uint32_t> label(hm.vertices_size(), Handle::kInvalidIndex);
@@ -122,7 +124,8 @@ MeshInfo store_info(const std::string& store_path, uint64_t budget, const Progre
     std::sort(seam_groups.begin(), seam_groups.end());
     for (size_t i = 1; i < seam_groups.size(); ++i) {
       if (std::get<0>(seam_groups[i]) != std::get<0>(seam_groups[i - 1])) continue;
-      const uint64_t a = find(group_base[std::get<1>(seam_groups[i])] + std::get<2>(seam_groups[i]));
+      const uint64_t a =
+          find(group_base[std::get<1>(seam_groups[i])] + std::get<2>(seam_groups[i]));
       const uint64_t b =
           find(group_base[std::get<1>(seam_groups[i - 1])] + std::get<2>(seam_groups[i - 1]));
       if (a != b) parent[a] = b;
