@@ -36,6 +36,12 @@ namespace meshpipe {
 namespace {
 
 constexpr uint32_t kMultiBit = 0x80000000u;
+
+/// Frees a vector's memory (clear() keeps the capacity).
+template <class V>
+void release(V& v) {
+  V().swap(v);
+}
 constexpr size_t kPage = 64 * 1024;
 
 /// A buffered sequential writer of a temporary file.
@@ -242,6 +248,7 @@ class Buckets {
   }
   void finish() {
     for (uint32_t i = 0; i < buf_.size(); ++i) spill(i);
+    release(buf_);  // the block buffers are no longer needed: give their memory back
     w_.close();
   }
   std::vector<char> read(uint32_t leaf, int fd) const {
@@ -666,11 +673,17 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     // ---- match seams: vertex copies and border twins
     std::vector<std::tuple<uint64_t, uint32_t, uint32_t>> copies;  // global, chunk, local
     std::vector<BorderRecord> borders;
+    {
+      size_t n_copies = 0, n_borders = 0;
+      for (auto& sm : summaries) n_copies += sm.seam.size(), n_borders += sm.borders.size();
+      copies.reserve(n_copies);
+      borders.reserve(n_borders);
+    }
     for (uint32_t c = 0; c < L; ++c) {
       for (auto& [l, g] : summaries[c].seam) copies.emplace_back(g, c, l);
       borders.insert(borders.end(), summaries[c].borders.begin(), summaries[c].borders.end());
-      summaries[c].seam.clear();
-      summaries[c].borders.clear();
+      release(summaries[c].seam);  // not just clear: these add up over thousands of chunks
+      release(summaries[c].borders);
     }
     std::sort(copies.begin(), copies.end());
     std::sort(borders.begin(), borders.end());
@@ -692,7 +705,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       }
       i = j;
     }
-    copies = {};
+    release(copies);
     std::vector<std::vector<std::array<uint32_t, 3>>> twins(L);  // (h, chunk, twin h)
     uint64_t matched = 0;
     for (size_t i = 0; i < borders.size();) {
@@ -716,7 +729,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
       }
       i = j;
     }
-    borders = {};
+    release(borders);
     for (uint32_t c = 0; c < L; ++c) {
       auto& t = twins[c];
       std::sort(t.begin(), t.end());
@@ -725,7 +738,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         seams[c].twin_chunk.push_back(x[1]);
         seams[c].twin_halfedge.push_back(x[2]);
       }
-      t = {};
+      release(t);
     }
 
     lap("match");
