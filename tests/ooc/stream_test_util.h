@@ -13,6 +13,9 @@
 #include <string>
 #include <vector>
 
+#include <gtest/gtest.h>
+
+#include "core/error.h"
 #include "core/mesh_stream.h"
 
 namespace meshpipe::test {
@@ -196,5 +199,29 @@ class TempFile {
  private:
   std::string path_;
 };
+
+/// The message of the FormatError that `reader` throws on a file holding `content`, with the
+/// file name replaced by "FILE" (empty if nothing is thrown). Checks that the error names the
+/// file first. Used by the format tests with read_obj, read_stl, ...
+/// @param name  temporary file name suffix, e.g. "bad.obj" (its extension matters to nobody but
+///              the reader)
+template <class Reader>
+std::string read_error_of(Reader reader, const std::string& name, const std::string& content,
+                          bool lenient = false) {
+  TempFile file(name);
+  file.write(content);
+  CollectingSink sink;
+  ReadOptions options;
+  options.lenient = lenient;
+  try {
+    reader(file.path(), sink, options);
+  } catch (const FormatError& e) {
+    EXPECT_EQ(e.file(), file.path());
+    std::string m = e.what();
+    EXPECT_EQ(m.rfind(file.path() + ":", 0), 0u) << m;
+    return "FILE" + m.substr(file.path().size());
+  }
+  return "";
+}
 
 }  // namespace meshpipe::test

@@ -17,6 +17,7 @@ namespace meshpipe {
 namespace {
 
 using test::CollectingSink;
+using test::read_error_of;
 using test::TempFile;
 
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
@@ -37,20 +38,7 @@ CollectingSink read_text(const std::string& text, const ReadOptions& options = {
 /// The message of the FormatError reading `text` throws, with the temp file name replaced by
 /// "FILE" (empty if nothing is thrown).
 std::string read_error(const std::string& text, bool lenient = false) {
-  TempFile file("bad.obj");
-  file.write(text);
-  CollectingSink sink;
-  ReadOptions options;
-  options.lenient = lenient;
-  try {
-    read_obj(file.path(), sink, options);
-  } catch (const FormatError& e) {
-    EXPECT_EQ(e.file(), file.path());
-    std::string m = e.what();
-    EXPECT_EQ(m.rfind(file.path() + ":", 0), 0u) << m;
-    return "FILE" + m.substr(file.path().size());
-  }
-  return "";
+  return read_error_of(read_obj, "bad.obj", text, lenient);
 }
 
 std::vector<double> nan3() {

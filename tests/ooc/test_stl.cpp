@@ -20,6 +20,7 @@ namespace meshpipe {
 namespace {
 
 using test::CollectingSink;
+using test::read_error_of;
 using test::TempFile;
 using Faces = std::vector<std::vector<uint64_t>>;
 
@@ -124,20 +125,7 @@ CollectingSink read_bytes(const std::string& bytes, const ReadOptions& options =
 /// The FormatError message reading `bytes` gives, the file name replaced by "FILE"; empty if
 /// nothing is thrown.
 std::string read_error(const std::string& bytes, bool lenient = false) {
-  TempFile file("bad.stl");
-  file.write(bytes);
-  CollectingSink sink;
-  ReadOptions options;
-  options.lenient = lenient;
-  try {
-    read_stl(file.path(), sink, options);
-  } catch (const FormatError& e) {
-    EXPECT_EQ(e.file(), file.path());
-    std::string m = e.what();
-    EXPECT_EQ(m.rfind(file.path() + ":", 0), 0u) << m;
-    return "FILE" + m.substr(file.path().size());
-  }
-  return "";
+  return read_error_of(read_stl, "bad.stl", bytes, lenient);
 }
 
 TEST(StlRead, BinaryCubeWeldsToEightVertices) {
