@@ -27,6 +27,7 @@
 #include "ooc/chunk_codec.h"
 #include "ooc/mesh_io.h"
 #include "ooc/paged_file.h"
+#include "ooc/seam_match.h"
 #include "ooc/store.h"
 
 namespace fs = std::filesystem;
@@ -301,18 +302,8 @@ void gather_records(int fd, const std::string& path, const std::vector<uint64_t>
   }
 }
 
-struct BorderRecord {
-  uint64_t a, b;  // global ids, a < b
-  uint32_t chunk, halfedge;
-  bool forward;  // the border halfedge runs a -> b
-  bool operator<(const BorderRecord& o) const {
-    return std::tie(a, b, chunk, halfedge) < std::tie(o.a, o.b, o.chunk, o.halfedge);
-  }
-};
-
 struct LeafSummary {
-  std::vector<std::pair<uint32_t, uint64_t>> seam;  // (local, global)
-  std::vector<BorderRecord> borders;
+  SeamRecords seam;
   BuildReport build;
   uint64_t edges = 0, boundary_edges = 0;
 };
@@ -611,20 +602,10 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
         chunk->global_ids[i] = i < ids.size() ? ids[i] : local_global_id(c, i);
       if (summary) {
         summary->build = mb.report();
-        for (uint32_t i = 0; i < ids.size(); ++i)
-          if (lflag[i] & kMultiBit) summary->seam.emplace_back(i, ids[i]);
         summary->edges = m.n_edges();
         for (Edge e : m.edges()) summary->boundary_edges += m.is_boundary(e);
-        auto is_seam = [&](Vertex v) {
-          return v.idx() < ids.size() && (lflag[v.idx()] & kMultiBit);
-        };
-        for (Halfedge hb : m.halfedges()) {
-          if (!m.is_boundary(hb)) continue;
-          Vertex u = m.from_vertex(hb), w = m.to_vertex(hb);
-          if (!is_seam(u) || !is_seam(w)) continue;
-          const uint64_t gu = ids[u.idx()], gw = ids[w.idx()];
-          summary->borders.push_back({std::min(gu, gw), std::max(gu, gw), c, hb.idx(), gu < gw});
-        }
+        summary->seam = collect_seam_records(
+            *chunk, [&](uint32_t v) { return v < ids.size() && (lflag[v] & kMultiBit); });
       }
       return chunk;
     };
@@ -671,75 +652,14 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
 
     lap("build");
     // ---- match seams: vertex copies and border twins
-    std::vector<std::tuple<uint64_t, uint32_t, uint32_t>> copies;  // global, chunk, local
-    std::vector<BorderRecord> borders;
-    {
-      size_t n_copies = 0, n_borders = 0;
-      for (auto& sm : summaries) n_copies += sm.seam.size(), n_borders += sm.borders.size();
-      copies.reserve(n_copies);
-      borders.reserve(n_borders);
-    }
-    for (uint32_t c = 0; c < L; ++c) {
-      for (auto& [l, g] : summaries[c].seam) copies.emplace_back(g, c, l);
-      borders.insert(borders.end(), summaries[c].borders.begin(), summaries[c].borders.end());
-      release(summaries[c].seam);  // not just clear: these add up over thousands of chunks
-      release(summaries[c].borders);
-    }
-    std::sort(copies.begin(), copies.end());
-    std::sort(borders.begin(), borders.end());
-    std::vector<SeamTable> seams(L);
-    uint64_t distinct_seam = 0;
-    for (size_t i = 0; i < copies.size();) {
-      size_t j = i;
-      while (j < copies.size() && std::get<0>(copies[j]) == std::get<0>(copies[i])) ++j;
-      const uint32_t owner = std::get<1>(copies[i]);
-      if (j - i > 1) ++distinct_seam;
-      for (size_t k = i; k < j; ++k) {
-        SeamTable& s = seams[std::get<1>(copies[k])];
-        s.vertex_local.push_back(std::get<2>(copies[k]));
-        s.vertex_global.push_back(std::get<0>(copies[k]));
-        s.vertex_owner.push_back(owner);
-        for (size_t q = i; q < j; ++q)
-          if (q != k) s.copy_chunks.push_back(std::get<1>(copies[q]));
-        s.copy_offsets.push_back(static_cast<uint32_t>(s.copy_chunks.size()));
-      }
-      i = j;
-    }
-    release(copies);
-    std::vector<std::vector<std::array<uint32_t, 3>>> twins(L);  // (h, chunk, twin h)
-    uint64_t matched = 0;
-    for (size_t i = 0; i < borders.size();) {
-      size_t j = i;
-      while (j < borders.size() && borders[j].a == borders[i].a && borders[j].b == borders[i].b)
-        ++j;
-      // Pair the first forward with the first backward record of another chunk.
-      size_t f = j, r = j;
-      for (size_t k = i; k < j; ++k) {
-        if (borders[k].forward && f == j) f = k;
-        if (!borders[k].forward && r == j) r = k;
-      }
-      if (f < j && r < j && borders[f].chunk != borders[r].chunk) {
-        const BorderRecord &x = borders[f], &y = borders[r];
-        twins[x.chunk].push_back({x.halfedge, y.chunk, y.halfedge ^ 1u});
-        twins[y.chunk].push_back({y.halfedge, x.chunk, x.halfedge ^ 1u});
-        ++matched;
-        rep.unmatched_borders += (j - i) - 2;
-      } else {
-        rep.unmatched_borders += j - i;
-      }
-      i = j;
-    }
-    release(borders);
-    for (uint32_t c = 0; c < L; ++c) {
-      auto& t = twins[c];
-      std::sort(t.begin(), t.end());
-      for (auto& x : t) {
-        seams[c].border_halfedge.push_back(x[0]);
-        seams[c].twin_chunk.push_back(x[1]);
-        seams[c].twin_halfedge.push_back(x[2]);
-      }
-      release(t);
-    }
+    std::vector<SeamRecords> records(L);
+    for (uint32_t c = 0; c < L; ++c) records[c] = std::move(summaries[c].seam);
+    SeamMatchStats match_stats;
+    std::vector<SeamTable> seams = match_seams(records, &match_stats);
+    release(records);
+    rep.unmatched_borders = match_stats.unmatched_borders;
+    const uint64_t distinct_seam = match_stats.seam_vertices;
+    const uint64_t matched = match_stats.matched_borders;
 
     lap("match");
     // ---- 4b: attach seam tables and write the chunks
