@@ -19,6 +19,10 @@ struct ChunkedMesh::Impl {
   std::unique_ptr<ChunkCache> cache;
   std::vector<std::unique_ptr<Chunk>> memory;
   uint64_t n_vertices = 0, n_faces = 0, n_edges = 0, n_boundary_edges = 0;
+  // In-memory meshes can be edited through their chunk: counted on demand, from the chunk.
+  bool live_counts = false;
+  mutable std::mutex seam_index_mutex;
+  mutable std::shared_ptr<const SeamIndex> seam_index;
   // chunk -> its seam vertices sorted by global id (for finding a copy by global id)
   mutable std::mutex index_mutex;
   mutable std::unordered_map<uint32_t, std::vector<std::pair<uint64_t, uint32_t>>> by_global;
@@ -48,12 +52,25 @@ ChunkedMesh ChunkedMesh::from_mesh(const HalfedgeMesh& mesh) {
   if (c->mesh.has_garbage()) c->mesh.garbage_collection();
   c->global_ids.resize(c->mesh.vertices_size());
   for (uint32_t i = 0; i < c->global_ids.size(); ++i) c->global_ids[i] = i;
-  impl->n_vertices = c->mesh.n_vertices();
-  impl->n_faces = c->mesh.n_faces();
-  impl->n_edges = c->mesh.n_edges();
-  for (Edge e : c->mesh.edges()) impl->n_boundary_edges += c->mesh.is_boundary(e);
+  impl->live_counts = true;
   impl->memory.push_back(std::move(c));
   return ChunkedMesh(std::move(impl));
+}
+
+ChunkedMesh::Borrowed::Borrowed(HalfedgeMesh& mesh) : source_(mesh) {
+  auto impl = std::make_unique<Impl>();
+  auto c = std::make_unique<Chunk>(mesh.chunk_id());
+  c->mesh = std::move(mesh);
+  mesh = HalfedgeMesh(c->id);
+  c->global_ids.resize(c->mesh.vertices_size());
+  for (uint32_t i = 0; i < c->global_ids.size(); ++i) c->global_ids[i] = i;
+  impl->live_counts = true;
+  impl->memory.push_back(std::move(c));
+  mesh_.reset(new ChunkedMesh(std::move(impl)));
+}
+
+ChunkedMesh::Borrowed::~Borrowed() {
+  source_ = std::move(mesh_->impl_->memory[0]->mesh);
 }
 
 ChunkedMesh ChunkedMesh::load(const std::string& file, const ReadOptions& options) {
@@ -69,17 +86,95 @@ ChunkedMesh ChunkedMesh::load(const std::string& file, const ReadOptions& option
 size_t ChunkedMesh::n_chunks() const {
   return impl_->store ? impl_->store->manifest().chunks.size() : impl_->memory.size();
 }
+namespace {
+/// Counts of an in-memory mesh of one or more chunks (seams respected).
+void count_memory(const std::vector<std::unique_ptr<Chunk>>& chunks, uint64_t& v, uint64_t& f,
+                  uint64_t& e, uint64_t& b) {
+  v = f = e = b = 0;
+  for (auto& c : chunks) {
+    const HalfedgeMesh& m = c->mesh;
+    for (Vertex x : m.vertices()) v += c->owns(x);
+    f += m.n_faces();
+    for (Edge x : m.edges()) {
+      const uint32_t h0 = x.idx() << 1;
+      const int64_t b0 = c->seams.find_border(h0), b1 = c->seams.find_border(h0 | 1u);
+      const int64_t bb = b0 >= 0 ? b0 : b1;
+      if (bb >= 0) {
+        e += c->seams.twin_chunk[bb] > c->id;  // counted in the lower chunk
+      } else {
+        ++e;
+        b += m.is_boundary(x);
+      }
+    }
+  }
+}
+}  // namespace
+
 uint64_t ChunkedMesh::n_vertices() const {
+  if (impl_->live_counts) {
+    uint64_t v, f, e, b;
+    count_memory(impl_->memory, v, f, e, b);
+    return v;
+  }
   return impl_->n_vertices;
 }
 uint64_t ChunkedMesh::n_faces() const {
+  if (impl_->live_counts) {
+    uint64_t f = 0;
+    for (auto& c : impl_->memory) f += c->mesh.n_faces();
+    return f;
+  }
   return impl_->n_faces;
 }
 uint64_t ChunkedMesh::n_edges() const {
+  if (impl_->live_counts) {
+    uint64_t v, f, e, b;
+    count_memory(impl_->memory, v, f, e, b);
+    return e;
+  }
   return impl_->n_edges;
 }
 uint64_t ChunkedMesh::n_boundary_edges() const {
+  if (impl_->live_counts) {
+    uint64_t v, f, e, b;
+    count_memory(impl_->memory, v, f, e, b);
+    return b;
+  }
   return impl_->n_boundary_edges;
+}
+
+std::shared_ptr<const SeamIndex> ChunkedMesh::seam_index() const {
+  std::lock_guard<std::mutex> lock(impl_->seam_index_mutex);
+  if (!impl_->seam_index) {
+    auto ix = std::make_shared<SeamIndex>(SeamIndex::build(*this));
+    impl_->seam_index = std::move(ix);
+  }
+  return impl_->seam_index;
+}
+
+void ChunkedMesh::connectivity_changed() {
+  {
+    std::lock_guard<std::mutex> lock(impl_->seam_index_mutex);
+    impl_->seam_index.reset();
+  }
+  std::lock_guard<std::mutex> lock(impl_->index_mutex);
+  impl_->by_global.clear();
+}
+
+void ChunkedMesh::set_counts(uint64_t vertices, uint64_t faces, uint64_t edges,
+                             uint64_t boundary_edges, uint64_t seam_vertices) {
+  impl_->n_vertices = vertices;
+  impl_->n_faces = faces;
+  impl_->n_edges = edges;
+  impl_->n_boundary_edges = boundary_edges;
+  if (impl_->store) {
+    Manifest& m = impl_->store->staged();
+    m.vertices = vertices;
+    m.faces = faces;
+    m.edges = edges;
+    m.boundary_edges = boundary_edges;
+    m.seam_vertices = seam_vertices;
+  }
 }
 bool ChunkedMesh::is_store() const {
   return impl_->store != nullptr;

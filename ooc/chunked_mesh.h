@@ -17,6 +17,7 @@
 #include "ooc/chunk.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/manifest.h"
+#include "ooc/seam_index.h"
 
 namespace meshpipe {
 
@@ -29,6 +30,23 @@ class ChunkedMesh {
   static ChunkedMesh load(const std::string& file, const ReadOptions& options = {});
   /// Wrap an in-memory mesh as a single chunk (copied).
   static ChunkedMesh from_mesh(const HalfedgeMesh& mesh);
+
+  /// An in-memory mesh lent to the chunked API without a copy: the mesh is moved into a
+  /// one-chunk ChunkedMesh (O(1)) and moved back when the Borrowed object dies, with whatever
+  /// the operations did to it. The mesh must not be used otherwise meanwhile.
+  class Borrowed {
+   public:
+    explicit Borrowed(HalfedgeMesh& mesh);
+    ~Borrowed();
+    Borrowed(const Borrowed&) = delete;
+    Borrowed& operator=(const Borrowed&) = delete;
+    ChunkedMesh& operator*() { return *mesh_; }
+    ChunkedMesh* operator->() { return mesh_.get(); }
+
+   private:
+    HalfedgeMesh& source_;
+    std::unique_ptr<ChunkedMesh> mesh_;
+  };
 
   ChunkedMesh(ChunkedMesh&&) noexcept;
   ChunkedMesh& operator=(ChunkedMesh&&) noexcept;
@@ -71,6 +89,19 @@ class ChunkedMesh {
 
   /// Write dirty chunks back and publish a new generation (stores only).
   void commit();
+
+  // ---------------------------------------------------------------- seams and changes
+  /// The seam index of the current connectivity, built on first use (one pass over the
+  /// chunks) and kept until connectivity_changed(). Selections hold on to the index they were
+  /// made with.
+  std::shared_ptr<const SeamIndex> seam_index() const;
+  /// Call after changing the connectivity or seam tables of chunks (deletion, simplification):
+  /// drops the seam index and cached lookups, and recounts (an in-memory mesh recounts on
+  /// demand anyway).
+  void connectivity_changed();
+  /// Set the exact counts after an operation that computed them (a store's manifest too).
+  void set_counts(uint64_t vertices, uint64_t faces, uint64_t edges, uint64_t boundary_edges,
+                  uint64_t seam_vertices);
 
   // ---------------------------------------------------------------- traversal
   /// The canonical handle of a vertex copy.
