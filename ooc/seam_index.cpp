@@ -37,7 +37,8 @@ size_t SeamIndex::memory_bytes() const {
     b += (foreign_vertices[c].capacity() + foreign_edges[c].capacity() +
           border_halfedges[c].capacity()) *
              4 +
-         border_faces[c].capacity() * sizeof(BorderFaces);
+         border_faces[c].capacity() * sizeof(BorderFaces) +
+         (vertex_group_of[c].capacity() + edge_pair_of[c].capacity()) * 8;
   return b;
 }
 
@@ -49,6 +50,8 @@ SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
   ix.foreign_edges.resize(L);
   ix.border_halfedges.resize(L);
   ix.border_faces.resize(L);
+  ix.vertex_group_of.resize(L);
+  ix.edge_pair_of.resize(L);
   // Per chunk: (global id, chunk, local, is owner) of each seam copy; border twins.
   struct Copy {
     uint64_t global;
@@ -115,6 +118,8 @@ SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
       for (size_t k = i; k < j; ++k)
         if (k != owner) ix.vertex_members.push_back({all[k].chunk, all[k].local});
       ix.vertex_offsets.push_back(ix.vertex_members.size());
+      const uint32_t g = static_cast<uint32_t>(ix.vertex_offsets.size() - 2);
+      for (size_t k = i; k < j; ++k) ix.vertex_group_of[all[k].chunk].emplace_back(all[k].local, g);
       i = j;
     }
   }
@@ -137,6 +142,14 @@ SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
       if (c < t.twin_chunk)
         ix.edge_pairs.push_back({{c, t.halfedge >> 1}, {t.twin_chunk, it->halfedge >> 1}});
     }
+  }
+  for (uint32_t p = 0; p < ix.edge_pairs.size(); ++p) {
+    ix.edge_pair_of[ix.edge_pairs[p].first.chunk].emplace_back(ix.edge_pairs[p].first.local, p);
+    ix.edge_pair_of[ix.edge_pairs[p].second.chunk].emplace_back(ix.edge_pairs[p].second.local, p);
+  }
+  for (uint32_t c = 0; c < L; ++c) {
+    std::sort(ix.vertex_group_of[c].begin(), ix.vertex_group_of[c].end());
+    std::sort(ix.edge_pair_of[c].begin(), ix.edge_pair_of[c].end());
   }
   return ix;
 }

@@ -44,6 +44,10 @@ struct SeamIndex {
   };
   std::vector<std::vector<BorderFaces>> border_faces;
 
+  /// Per chunk, sorted (local vertex, group) of its seam vertices and (local edge, index in
+  /// edge_pairs) of its border edges: to reach the other copies of one element.
+  std::vector<std::vector<std::pair<uint32_t, uint32_t>>> vertex_group_of, edge_pair_of;
+
   size_t n_chunks() const { return sizes[0].size(); }
   size_t n_vertex_groups() const { return vertex_offsets.size() - 1; }
   const std::vector<uint64_t>& layout(ElementKind k) const { return sizes[int(k)]; }

@@ -120,6 +120,57 @@ void sync_copies(const SeamIndex& index, Selection& sel, CopyRule rule) {
   }
 }
 
+void set_selected(const SeamIndex& index, Selection& sel, Handle h, bool value) {
+  check_selection(index, sel, "select");
+  ChunkedBitset& b = sel.bits();
+  if (!h.is_valid() || h.chunk() >= index.n_chunks() ||
+      h.idx() >= index.layout(sel.kind())[h.chunk()])
+    throw InvalidArgument(std::string(element_kind_name(sel.kind())) + " " +
+                          std::to_string(h.chunk()) + ":" + std::to_string(h.idx()) +
+                          " is not an element of this mesh");
+  const uint32_t c = h.chunk(), i = h.idx();
+  auto find = [](const std::vector<std::pair<uint32_t, uint32_t>>& v, uint32_t x) -> int64_t {
+    auto it = std::lower_bound(v.begin(), v.end(), std::make_pair(x, 0u));
+    return (it != v.end() && it->first == x) ? int64_t(it->second) : -1;
+  };
+  switch (sel.kind()) {
+    case ElementKind::Vertex: {
+      const int64_t g = find(index.vertex_group_of[c], i);
+      if (g < 0) {
+        b.set(c, i, value);
+      } else {
+        for (uint64_t k = index.vertex_offsets[g]; k < index.vertex_offsets[g + 1]; ++k)
+          b.set(index.vertex_members[k].chunk, index.vertex_members[k].local, value);
+      }
+      break;
+    }
+    case ElementKind::Edge: {
+      const int64_t p = find(index.edge_pair_of[c], i);
+      if (p < 0) {
+        b.set(c, i, value);
+      } else {
+        b.set(index.edge_pairs[p].first.chunk, index.edge_pairs[p].first.local, value);
+        b.set(index.edge_pairs[p].second.chunk, index.edge_pairs[p].second.local, value);
+      }
+      break;
+    }
+    case ElementKind::Halfedge: {
+      const auto& borders = index.border_halfedges[c];
+      auto it = std::lower_bound(borders.begin(), borders.end(), i);
+      if (it != borders.end() && *it == i) {
+        throw InvalidArgument("halfedge " + std::to_string(c) + ":" + std::to_string(i) +
+                              " is a chunk border halfedge; select its twin (the mesh's "
+                              "opposite_halfedge) instead");
+      }
+      b.set(c, i, value);
+      break;
+    }
+    case ElementKind::Face:
+      b.set(c, i, value);
+      break;
+  }
+}
+
 void invert_selection(const SeamIndex& index, Selection& sel) {
   check_selection(index, sel, "invert");
   sel.invert();

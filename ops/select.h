@@ -61,6 +61,11 @@ enum class CopyRule {
 /// Make all copies of every seam vertex / border edge agree (halfedges: clear borders).
 void sync_copies(const SeamIndex& index, Selection& sel, CopyRule rule);
 
+/// Select (value true) or deselect one element and all its copies.
+/// @param h  a handle of sel.kind() inside the layout, not a chunk border halfedge (which
+///           ChunkedMesh never hands out); else InvalidArgument
+void set_selected(const SeamIndex& index, Selection& sel, Handle h, bool value);
+
 /// Flip every live element (border halfedges stay clear).
 void invert_selection(const SeamIndex& index, Selection& sel);
 

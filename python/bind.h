@@ -26,6 +26,7 @@ MeshClass bind_mesh(py::module_& m);
 void bind_scalar_properties(py::module_& m, MeshClass& mesh);
 void bind_vec_properties(py::module_& m, MeshClass& mesh);
 void bind_io(py::module_& m, MeshClass& mesh);
+void bind_chunked(py::module_& m, MeshClass& mesh);
 
 /// The BuildReport as a dict (field name -> count; faces_by_arity as {"triangles", "quads",
 /// "polygons"}; arity_counts as {arity: count}).

@@ -74,4 +74,5 @@ PYBIND11_MODULE(_meshpipe, m) {
   bind_scalar_properties(m, mesh);
   bind_vec_properties(m, mesh);
   bind_io(m, mesh);
+  bind_chunked(m, mesh);
 }

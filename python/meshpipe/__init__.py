@@ -16,6 +16,22 @@ The classes and functions come from the compiled extension ``meshpipe._meshpipe`
       prop[e] = Vec3(1.0, 1.0, 1.0)
 
 * ``load(path)``, ``load_with_report(path)``, ``Mesh.load(path)``, ``mesh.save(path)``.
+* ``open(path)`` -- a store (``.mps``, made by ``meshpipe import`` or ``import_mesh``) as a
+  ``ChunkedMesh`` paged under a memory budget, or a file loaded as an in-memory ``Mesh``: the
+  same selection API answers on both, with the same results::
+
+      mesh = mp.open("scan.mps")          # or mp.open("bunny.obj")
+      s = mesh.select_vertices_where(lambda P: np.linalg.norm(P, axis=1) < 0.15)
+      e = mesh.vertex_to_edge_selection(s)            # EdgeSelection (n)
+      mesh.delete(mesh.select_small_components(min_faces=500))
+      mesh.commit()
+
+* Selections: ``VertexSelection``, ``HalfedgeSelection``, ``EdgeSelection``,
+  ``FaceSelection`` (base ``Selection``): ``select_all_*``, ``empty_*_selection``,
+  ``select_boundary_*``, ``select_*_by_expr``, ``select_*_where``, ``select_*_inside(Box(..) |
+  Sphere(..))``, the ``x_to_y_selection`` conversions, ``grow``/``shrink``/``flood``,
+  ``invert``/``combine``/``intersect``/``subtract``, numpy masks; ``connected_components``,
+  ``select_small_components``, ``delete``.
 
 Errors: ``TopologyError`` and ``FormatError`` are ValueErrors, invalid arguments raise
 ValueError, bad handles IndexError, I/O failures OSError, memory budget MemoryError, and a
@@ -26,18 +42,27 @@ from . import _meshpipe
 from ._meshpipe import *  # noqa: F401,F403 (the public API)
 from ._meshpipe import (  # noqa: F401 (explicit for readers and linters)
     BBox,
+    Box,
+    ChunkedMesh,
     Edge,
+    EdgeSelection,
     Face,
+    FaceSelection,
     FormatError,
     Halfedge,
+    HalfedgeSelection,
     Mesh,
+    Selection,
+    Sphere,
     TopologyError,
     Vec2,
     Vec3,
     Vec4,
     Vertex,
+    VertexSelection,
     __version__,
     distance,
+    import_mesh,
     load,
     load_with_report,
     save,
@@ -92,3 +117,25 @@ def triangle_mesh(points, triangles):
     """A Mesh from an (n, 3) point array and an (m, 3) triangle index array (see
     ``Mesh.from_arrays``, which also takes polygons)."""
     return Mesh.from_arrays(points, triangles)
+
+
+def is_store(path):
+    """True if ``path`` is a MeshPipe store (a directory with a manifest.json)."""
+    import os
+
+    return os.path.isdir(path) and os.path.isfile(os.path.join(path, "manifest.json"))
+
+
+def open(path, memory="", lenient=False):  # noqa: A001 (the public name of the API)
+    """Open ``path`` for scripting: a store as a ``ChunkedMesh`` (paged through a cache of
+    ``memory`` bytes, e.g. ``"1G"``), any other path as a file loaded into an in-memory
+    ``Mesh``. The same pipeline script then runs on the small test scan and on the
+    billion-triangle store."""
+    import os
+
+    path = os.fspath(path)
+    if is_store(path):
+        return ChunkedMesh.open(path, memory)
+    if os.path.isdir(path):
+        raise ValueError(f"{path}: a directory without manifest.json is not a MeshPipe store")
+    return load(path, lenient=lenient)

@@ -1,0 +1,998 @@
+// ChunkedMesh (a store opened with mp.open), the Selection classes, volumes, and the selection
+// API shared by Mesh and ChunkedMesh: builders, conversions, topology operators, components
+// and deletion. Both mesh classes answer the same calls with the same results; an in-memory
+// Mesh is lent to the chunked operations without a copy (ChunkedMesh::Borrowed).
+//
+// The GIL is released in every call that loops over chunks without calling back into Python;
+// on a store, long calls show a tqdm progress bar when stderr is a terminal (set
+// MESHPIPE_PROGRESS=0 to turn it off) and Ctrl-C cancels them (KeyboardInterrupt).
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/stl/filesystem.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+
+#include "bind.h"
+#include "ooc/chunk_cache.h"
+#include "ooc/export.h"
+#include "ooc/importer.h"
+#include "ops/components.h"
+#include "ops/delete_elements.h"
+#include "ops/mesh_info.h"
+#include "ops/select.h"
+#include "ops/select_convert.h"
+
+namespace meshpipe::python {
+
+namespace {
+
+/// The Python ChunkedMesh: shared so that selections and pinned arrays keep it alive.
+struct PyChunked {
+  std::shared_ptr<ChunkedMesh> mesh;
+  std::string path;
+};
+
+// ------------------------------------------------------------------ progress
+
+/// A tqdm bar (when wanted) and Ctrl-C checks for one long call.
+class PyProgress {
+ public:
+  PyProgress(const char* desc, bool store) {
+    const char* env = std::getenv("MESHPIPE_PROGRESS");
+    const bool off = env && std::string(env) == "0";
+    if (store && !off && ::isatty(2)) {
+      try {
+        py::object tqdm = py::module_::import("tqdm").attr("tqdm");
+        bar_ = tqdm(py::arg("total") = 1000, py::arg("desc") = desc, py::arg("leave") = false,
+                    py::arg("unit") = "‰");
+      } catch (py::error_already_set&) {
+        PyErr_Clear();  // no tqdm: no bar, Ctrl-C still works
+      }
+    }
+  }
+  ~PyProgress() {
+    if (bar_) {
+      py::gil_scoped_acquire gil;
+      try {
+        bar_.attr("close")();
+      } catch (py::error_already_set&) {
+        PyErr_Clear();
+      }
+      bar_ = py::object();
+    }
+  }
+  ProgressFn fn() {
+    return [this](double f) {
+      py::gil_scoped_acquire gil;
+      if (PyErr_CheckSignals() != 0) {
+        PyErr_Clear();
+        return false;  // becomes Cancelled -> KeyboardInterrupt
+      }
+      if (bar_) {
+        const long n = static_cast<long>(f * 1000);
+        if (n > shown_) {
+          bar_.attr("update")(n - shown_);
+          shown_ = n;
+        }
+      }
+      return true;
+    };
+  }
+
+ private:
+  py::object bar_;
+  long shown_ = 0;
+};
+
+// ------------------------------------------------------------------ mesh access
+
+bool is_chunked(py::handle self) {
+  return py::isinstance<PyChunked>(self);
+}
+
+/// Runs fn(ChunkedMesh&) on a Mesh or ChunkedMesh, with the GIL released if `nogil`.
+template <class Fn>
+auto with_mesh(py::handle self, bool nogil, Fn&& fn) -> decltype(fn(std::declval<ChunkedMesh&>())) {
+  if (is_chunked(self)) {
+    std::shared_ptr<ChunkedMesh> m = self.cast<PyChunked&>().mesh;
+    if (nogil) {
+      py::gil_scoped_release release;
+      return fn(*m);
+    }
+    return fn(*m);
+  }
+  HalfedgeMesh& hm = self.cast<HalfedgeMesh&>();
+  if (hm.chunk_id() != 0) throw py::value_error("a Mesh of chunk id 0 is expected");
+  ChunkedMesh::Borrowed b(hm);
+  if (nogil) {
+    py::gil_scoped_release release;
+    return fn(*b);
+  }
+  return fn(*b);
+}
+
+// ------------------------------------------------------------------ selections
+
+struct PySelection {
+  Selection sel;
+  std::shared_ptr<const SeamIndex> index;
+  py::object mesh;  // the Mesh or ChunkedMesh it belongs to
+};
+template <int K>
+struct PySel : PySelection {};
+
+py::object wrap(Selection s, std::shared_ptr<const SeamIndex> ix, py::object mesh) {
+  PySelection p{std::move(s), std::move(ix), std::move(mesh)};
+  switch (p.sel.kind()) {
+    case ElementKind::Vertex:
+      return py::cast(PySel<0>{std::move(p)});
+    case ElementKind::Halfedge:
+      return py::cast(PySel<1>{std::move(p)});
+    case ElementKind::Edge:
+      return py::cast(PySel<2>{std::move(p)});
+    default:
+      return py::cast(PySel<3>{std::move(p)});
+  }
+}
+
+/// Runs fn(mesh) -> Selection and wraps the result with the mesh's current index.
+template <class Fn>
+py::object make_selection(py::object self, bool nogil, Fn&& fn) {
+  std::shared_ptr<const SeamIndex> ix;
+  Selection s = with_mesh(self, nogil, [&](ChunkedMesh& m) {
+    Selection r = fn(m);
+    ix = m.seam_index();
+    return r;
+  });
+  return wrap(std::move(s), std::move(ix), self);
+}
+
+const char* kind_lower(ElementKind k) {
+  static const char* n[] = {"vertex", "halfedge", "edge", "face"};
+  return n[int(k)];
+}
+
+Handle handle_of(py::handle h, ElementKind k) {
+  switch (k) {
+    case ElementKind::Vertex:
+      if (py::isinstance<Vertex>(h)) return h.cast<Vertex>();
+      break;
+    case ElementKind::Halfedge:
+      if (py::isinstance<Halfedge>(h)) return h.cast<Halfedge>();
+      break;
+    case ElementKind::Edge:
+      if (py::isinstance<Edge>(h)) return h.cast<Edge>();
+      break;
+    case ElementKind::Face:
+      if (py::isinstance<Face>(h)) return h.cast<Face>();
+      break;
+  }
+  throw py::type_error(std::string("expected a ") + element_kind_name(k) + " handle, got " +
+                       py::str(py::type::of(h)).cast<std::string>());
+}
+
+py::object typed_handle(Handle h, ElementKind k) {
+  switch (k) {
+    case ElementKind::Vertex:
+      return py::cast(Vertex(h.id()));
+    case ElementKind::Halfedge:
+      return py::cast(Halfedge(h.id()));
+    case ElementKind::Edge:
+      return py::cast(Edge(h.id()));
+    default:
+      return py::cast(Face(h.id()));
+  }
+}
+
+PySelection& other_of(PySelection& self, PySelection& o, const char* what) {
+  if (o.sel.kind() != self.sel.kind())
+    throw py::value_error(std::string(what) + ": a " + element_kind_name(o.sel.kind()) +
+                          "Selection cannot be combined with a " +
+                          element_kind_name(self.sel.kind()) + "Selection");
+  if (!o.sel.bits().same_layout(self.sel.bits()))
+    throw py::value_error(std::string(what) +
+                          ": the selections belong to different meshes, or "
+                          "one was made before the mesh changed");
+  return o;
+}
+
+/// The mesh for grow/shrink/flood: the argument if given (a mesh), else the selection's own.
+py::object mesh_arg(PySelection& s, py::object mesh) {
+  if (mesh.is_none()) return s.mesh;
+  return mesh;
+}
+
+void select_elements(PySelection& s, py::object elements, bool value) {
+  const ElementKind k = s.sel.kind();
+  std::vector<Handle> hs;
+  if (py::isinstance<Vertex>(elements) || py::isinstance<Halfedge>(elements) ||
+      py::isinstance<Edge>(elements) || py::isinstance<Face>(elements)) {
+    hs.push_back(handle_of(elements, k));
+  } else {
+    for (py::handle h : elements) hs.push_back(handle_of(h, k));
+  }
+  // check every handle first: a bad one changes nothing
+  for (Handle h : hs)
+    if (!h.is_valid() || h.chunk() >= s.index->n_chunks() ||
+        h.idx() >= s.index->layout(k)[h.chunk()])
+      throw py::index_error(std::string(element_kind_name(k)) + "(" + std::to_string(h.chunk()) +
+                            ":" + std::to_string(h.idx()) + ") is not an element of this mesh");
+  for (Handle h : hs) set_selected(*s.index, s.sel, h, value);
+}
+
+/// Every chunk's mask concatenated (layout order), as a numpy bool array.
+py::array_t<bool> to_numpy(const PySelection& s, py::object chunk) {
+  const ChunkedBitset& b = s.sel.bits();
+  if (!chunk.is_none()) {
+    const uint32_t c = chunk.cast<uint32_t>();
+    if (c >= b.n_chunks()) throw py::index_error("no chunk " + std::to_string(c));
+    py::array_t<bool> out(static_cast<py::ssize_t>(b.chunk_size(c)));
+    b.to_mask(c, reinterpret_cast<uint8_t*>(out.mutable_data()));
+    return out;
+  }
+  py::array_t<bool> out(static_cast<py::ssize_t>(b.size()));
+  uint8_t* p = reinterpret_cast<uint8_t*>(out.mutable_data());
+  for (uint32_t c = 0; c < b.n_chunks(); ++c) {
+    b.to_mask(c, p);
+    p += b.chunk_size(c);
+  }
+  return out;
+}
+
+void from_numpy(PySelection& s, py::object mask, py::object chunk) {
+  auto a = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(mask);
+  if (!a || a.ndim() != 1) throw py::value_error("from_numpy: a 1-d boolean array is expected");
+  ChunkedBitset& b = s.sel.bits();
+  const uint8_t* p = a.data();
+  const uint64_t n = static_cast<uint64_t>(a.shape(0));
+  if (!chunk.is_none()) {
+    const uint32_t c = chunk.cast<uint32_t>();
+    if (c >= b.n_chunks()) throw py::index_error("no chunk " + std::to_string(c));
+    if (n != b.chunk_size(c))
+      throw py::value_error("from_numpy: chunk " + std::to_string(c) + " has " +
+                            std::to_string(b.chunk_size(c)) + " elements, the mask " +
+                            std::to_string(n));
+    b.from_mask(c, p, n);
+  } else {
+    if (n != b.size())
+      throw py::value_error("from_numpy: the mesh has " + std::to_string(b.size()) +
+                            " elements of this kind (storage order), the mask " +
+                            std::to_string(n));
+    for (uint32_t c = 0; c < b.n_chunks(); ++c) {
+      b.from_mask(c, p, b.chunk_size(c));
+      p += b.chunk_size(c);
+    }
+  }
+  sync_copies(*s.index, s.sel, CopyRule::Owner);
+}
+
+template <int K>
+void bind_selection_kind(py::module_& m, const char* name) {
+  const std::string doc =
+      std::string("A selection of ") + kind_lower(ElementKind(K)) + " elements (see Selection).";
+  py::class_<PySel<K>, PySelection>(m, name, doc.c_str());
+}
+
+void bind_selection(py::module_& m) {
+  py::class_<PySelection> c(
+      m, "Selection",
+      "Base class of VertexSelection, HalfedgeSelection, EdgeSelection and FaceSelection.\n"
+      "A chunked bitset over the elements of one mesh (Mesh or ChunkedMesh): uniform chunks\n"
+      "take a few bytes, counts and Boolean operators work chunk by chunk in parallel.\n"
+      "In-place operators (select, grow, invert, combine...) return the selection itself, so\n"
+      "calls chain: mesh.select_boundary_vertices().invert().\n"
+      "A selection belongs to the connectivity it was made for: after a deletion make it again\n"
+      "(using a stale one raises ValueError).");
+  c.def(
+      "n_selected", [](const PySelection& s) { return count_selected(*s.index, s.sel); },
+      "Number of selected elements (each seam vertex or border edge once).");
+  c.def("__len__", [](const PySelection& s) { return count_selected(*s.index, s.sel); });
+  c.def("__bool__", [](const PySelection& s) { return !s.sel.bits().none(); });
+  c.def(
+      "__repr__",
+      [](const PySelection& s) {
+        return std::string(element_kind_name(s.sel.kind())) + "Selection (" +
+               std::to_string(count_selected(*s.index, s.sel)) + ")";
+      },
+      "\"VertexSelection (27463)\".");
+  c.def_property_readonly(
+      "kind", [](const PySelection& s) { return kind_lower(s.sel.kind()); },
+      "\"vertex\", \"halfedge\", \"edge\" or \"face\".");
+  c.def_property_readonly(
+      "mesh", [](const PySelection& s) { return s.mesh; }, "The mesh this selection is of.");
+  c.def(
+      "selected",
+      [](const PySelection& s) {
+        py::list out;
+        for (Handle h : selected_handles(*s.index, s.sel))
+          out.append(typed_handle(h, s.sel.kind()));
+        return out;
+      },
+      "The selected elements as handles (a list, by chunk then index; each element once).");
+  c.def(
+      "__iter__",
+      [](const PySelection& s) {
+        py::list out;
+        for (Handle h : selected_handles(*s.index, s.sel))
+          out.append(typed_handle(h, s.sel.kind()));
+        return py::iter(out);
+      },
+      "Iterate the selected elements.");
+  c.def(
+      "is_selected",
+      [](const PySelection& s, py::object h) {
+        Handle x = handle_of(h, s.sel.kind());
+        if (!x.is_valid() || x.chunk() >= s.index->n_chunks() ||
+            x.idx() >= s.index->layout(s.sel.kind())[x.chunk()])
+          throw py::index_error(py::repr(h).cast<std::string>() +
+                                " is not an element of this mesh");
+        return s.sel.bits().test(x.chunk(), x.idx());
+      },
+      py::arg("element"), "True if the element is selected.");
+  c.def(
+      "select",
+      [](py::object self, py::object elements) {
+        select_elements(self.cast<PySelection&>(), elements, true);
+        return self;
+      },
+      py::arg("elements"),
+      "Select one element or every element of an iterable of handles (all are checked first:\n"
+      "a bad handle raises IndexError and changes nothing). Returns the selection.");
+  c.def(
+      "deselect",
+      [](py::object self, py::object elements) {
+        select_elements(self.cast<PySelection&>(), elements, false);
+        return self;
+      },
+      py::arg("elements"), "Deselect one element or an iterable of them. Returns the selection.");
+  c.def(
+      "clear",
+      [](py::object self) {
+        self.cast<PySelection&>().sel.clear();
+        return self;
+      },
+      "Deselect everything. Returns the selection.");
+  c.def(
+      "invert",
+      [](py::object self) {
+        PySelection& s = self.cast<PySelection&>();
+        invert_selection(*s.index, s.sel);
+        return self;
+      },
+      "Select exactly the elements that were not selected. Returns the selection.");
+  c.def(
+      "combine",
+      [](py::object self, PySelection& o) {
+        PySelection& s = self.cast<PySelection&>();
+        s.sel.combine(other_of(s, o, "combine").sel);
+        return self;
+      },
+      py::arg("selection"), "Union in place (self |= selection). Returns the selection.");
+  c.def(
+      "intersect",
+      [](py::object self, PySelection& o) {
+        PySelection& s = self.cast<PySelection&>();
+        s.sel.intersect(other_of(s, o, "intersect").sel);
+        return self;
+      },
+      py::arg("selection"), "Intersection in place (self &= selection). Returns the selection.");
+  c.def(
+      "subtract",
+      [](py::object self, PySelection& o) {
+        PySelection& s = self.cast<PySelection&>();
+        s.sel.subtract(other_of(s, o, "subtract").sel);
+        return self;
+      },
+      py::arg("selection"), "Difference in place (self -= selection). Returns the selection.");
+  auto topo = [](const char* name, const char* doc, int op) {
+    return std::make_tuple(name, doc, op);
+  };
+  for (auto [name, doc, op] :
+       {topo("grow",
+             "grow(mesh=None, steps=1): add every element sharing a vertex with a selected one\n"
+             "(vertices: the neighbours), `steps` times, across chunk seams. `mesh` defaults to\n"
+             "the selection's mesh; grow(3) is grow(steps=3). Returns the selection.",
+             0),
+        topo("shrink",
+             "shrink(mesh=None, steps=1): remove every selected element sharing a vertex with\n"
+             "an unselected one, `steps` times. Returns the selection.",
+             1)}) {
+    c.def(
+        name,
+        [op](py::object self, py::object mesh, unsigned steps) {
+          PySelection& s = self.cast<PySelection&>();
+          if (py::isinstance<py::int_>(mesh)) {
+            steps = mesh.cast<unsigned>();
+            mesh = py::none();
+          }
+          py::object target = mesh_arg(s, mesh);
+          PyProgress progress(op == 0 ? "grow" : "shrink", is_chunked(target));
+          ProgressFn p = progress.fn();
+          with_mesh(target, true, [&](ChunkedMesh& m) {
+            if (op == 0)
+              grow_selection(m, s.sel, steps, p);
+            else
+              shrink_selection(m, s.sel, steps, p);
+            return 0;
+          });
+          return self;
+        },
+        py::arg("mesh") = py::none(), py::arg("steps") = 1, doc);
+  }
+  c.def(
+      "flood",
+      [](py::object self, py::object mesh) {
+        PySelection& s = self.cast<PySelection&>();
+        py::object target = mesh_arg(s, mesh);
+        PyProgress progress("flood", is_chunked(target));
+        ProgressFn p = progress.fn();
+        with_mesh(target, true, [&](ChunkedMesh& m) {
+          flood_selection(m, s.sel, p);
+          return 0;
+        });
+        return self;
+      },
+      py::arg("mesh") = py::none(),
+      "Grow to the whole connected component of every selected element (across chunks).\n"
+      "Returns the selection.");
+  c.def(
+      "copy", [](const PySelection& s) { return wrap(s.sel, s.index, s.mesh); },
+      "An independent copy.");
+  c.def("__copy__", [](const PySelection& s) { return wrap(s.sel, s.index, s.mesh); });
+  c.def(
+      "__eq__", [](const PySelection& a, const PySelection& b) { return a.sel == b.sel; },
+      py::is_operator(), "Same kind, same mesh layout, same elements.");
+  c.def("to_numpy", &to_numpy, py::arg("chunk") = py::none(),
+        "The selection as a numpy bool array over element indices: of one chunk, or of every\n"
+        "chunk one after the other (storage order; for a Mesh simply index order). Seam copies\n"
+        "carry the same value.");
+  c.def(
+      "from_numpy",
+      [](py::object self, py::object mask, py::object chunk) {
+        from_numpy(self.cast<PySelection&>(), mask, chunk);
+        return self;
+      },
+      py::arg("mask"), py::arg("chunk") = py::none(),
+      "Set the selection from a bool array laid out as to_numpy() gives it (seam copies take\n"
+      "their owner's value). Returns the selection.");
+  c.def(
+      "memory_bytes", [](const PySelection& s) { return s.sel.bits().memory_bytes(); },
+      "Bytes the bitset holds.");
+  bind_selection_kind<0>(m, "VertexSelection");
+  bind_selection_kind<1>(m, "HalfedgeSelection");
+  bind_selection_kind<2>(m, "EdgeSelection");
+  bind_selection_kind<3>(m, "FaceSelection");
+}
+
+// ------------------------------------------------------------------ predicate arrays
+
+/// An (n, k) float64 numpy array over `data` that keeps `owner` alive.
+template <class T>
+py::array view(const std::shared_ptr<T>& owner, const double* data, size_t n, size_t k,
+               size_t stride_bytes) {
+  auto* keep = new std::shared_ptr<T>(owner);
+  py::capsule base(keep, [](void* p) { delete static_cast<std::shared_ptr<T>*>(p); });
+  py::array a(py::dtype::of<double>(), {static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(k)},
+              {static_cast<py::ssize_t>(stride_bytes), static_cast<py::ssize_t>(sizeof(double))},
+              data, base);
+  py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
+  return a;
+}
+
+/// The array a select_*_where predicate gets for one chunk: vertex positions (a read-only view,
+/// no copy), or the centroids of faces / midpoints of edges and halfedges (computed).
+py::array predicate_array(const HalfedgeMesh& m, ElementKind k) {
+  if (k == ElementKind::Vertex) {
+    auto pts = m.get_vertex_property<Vec3>("mp:point").array();
+    const std::vector<Vec3>& v = m.positions();
+    return view(pts, v.empty() ? nullptr : v.data()->data(), v.size(), 3, sizeof(Vec3));
+  }
+  const size_t n = detail::storage_size(m, k);
+  py::array_t<double> out({static_cast<py::ssize_t>(n), py::ssize_t(3)});
+  double* o = out.mutable_data();
+  std::fill(o, o + 3 * n, std::numeric_limits<double>::quiet_NaN());
+  auto put = [&](size_t i, const Vec3& p) {
+    o[3 * i] = p.x(), o[3 * i + 1] = p.y(), o[3 * i + 2] = p.z();
+  };
+  if (k == ElementKind::Face) {
+    for (Face f : m.faces()) {
+      Vec3 c = Vec3::Zero();
+      int n_v = 0;
+      for (Vertex v : m.vertices(f)) c += m.position(v), ++n_v;
+      put(f.idx(), c / n_v);
+    }
+  } else if (k == ElementKind::Edge) {
+    for (Edge e : m.edges()) {
+      const Halfedge h = m.halfedge(e, 0);
+      put(e.idx(), 0.5 * (m.position(m.from_vertex(h)) + m.position(m.to_vertex(h))));
+    }
+  } else {
+    for (Halfedge h : m.halfedges())
+      put(h.idx(), 0.5 * (m.position(m.from_vertex(h)) + m.position(m.to_vertex(h))));
+  }
+  return std::move(out);
+}
+
+// ------------------------------------------------------------------ the shared mesh API
+
+Volume volume_of(py::handle v) {
+  if (py::isinstance<Volume>(v)) return v.cast<Volume>();
+  if (py::isinstance<BBox>(v)) return Volume::make_box(v.cast<BBox>());
+  throw py::type_error(
+      "expected a volume: meshpipe.Box(min, max), meshpipe.Sphere(center, "
+      "radius) or a BBox");
+}
+
+/// Calls fn(local index) for every live element of kind k.
+template <class Fn>
+void for_each_live_element(const HalfedgeMesh& m, ElementKind k, Fn&& fn) {
+  switch (k) {
+    case ElementKind::Vertex:
+      for (Vertex v : m.vertices()) fn(v.idx());
+      break;
+    case ElementKind::Halfedge:
+      for (Halfedge h : m.halfedges()) fn(h.idx());
+      break;
+    case ElementKind::Edge:
+      for (Edge e : m.edges()) fn(e.idx());
+      break;
+    case ElementKind::Face:
+      for (Face f : m.faces()) fn(f.idx());
+      break;
+  }
+}
+
+/// Calls a vectorized predicate on `arg` and copies its n booleans to `mask`.
+void predicate_mask(const py::function& fn, py::array arg, size_t n, uint32_t chunk,
+                    uint8_t* mask) {
+  py::object r = fn(arg);
+  auto a = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(r);
+  if (!a || a.ndim() != 1 || size_t(a.shape(0)) != n)
+    throw py::value_error("select_*_where: the predicate must return a boolean array of " +
+                          std::to_string(n) + " entries (one per row of its argument) for chunk " +
+                          std::to_string(chunk));
+  std::copy(a.data(), a.data() + n, mask);
+}
+
+/// A selection of an in-memory Mesh from a mask over its storage (deleted elements cleared).
+py::object from_mask(py::object self, ElementKind k, std::vector<uint8_t>& mask) {
+  return make_selection(self, false, [&](ChunkedMesh& m) {
+    Selection s = empty_selection(*m.seam_index(), k);
+    s.bits().from_mask(0, mask.data(), mask.size());
+    return s;
+  });
+}
+
+template <class Class>
+void add_selection_api(Class& c) {
+  static const ElementKind kinds[] = {ElementKind::Vertex, ElementKind::Halfedge, ElementKind::Edge,
+                                      ElementKind::Face};
+  static const char* plural[] = {"vertices", "halfedges", "edges", "faces"};
+  for (ElementKind k : kinds) {
+    const std::string lo = kind_lower(k), pl = plural[int(k)];
+    c.def(("empty_" + lo + "_selection").c_str(),
+          [k](py::object self) {
+            return make_selection(
+                self, false, [&](ChunkedMesh& m) { return empty_selection(*m.seam_index(), k); });
+          },
+          ("A " + std::string(element_kind_name(k)) + "Selection with nothing selected.").c_str());
+    c.def(("select_all_" + pl).c_str(),
+          [k](py::object self) {
+            return make_selection(self, true,
+                                  [&](ChunkedMesh& m) { return select_all(*m.seam_index(), k); });
+          },
+          ("Every " + lo + " (compact: a few bytes per chunk).").c_str());
+    c.def(("select_boundary_" + pl).c_str(),
+          [k](py::object self) {
+            PyProgress progress("select boundary", is_chunked(self));
+            ProgressFn p = progress.fn();
+            return make_selection(self, true,
+                                  [&](ChunkedMesh& m) { return select_boundary(m, k, p); });
+          },
+          ("The " + pl +
+           " on the true mesh boundary (never chunk seams). Vertices: on a boundary edge, or\n"
+           "isolated; faces: with a boundary edge.")
+              .c_str());
+    c.def(("select_" + pl + "_by_expr").c_str(),
+          [k](py::object self, py::function fn) {
+            if (!is_chunked(self)) {
+              // The Python mesh must stay usable inside the expression: no borrowing here.
+              const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
+              std::vector<uint8_t> mask(detail::storage_size(hm, k), 0);
+              for_each_live_element(hm, k, [&](uint32_t i) {
+                mask[i] = py::bool_(fn(typed_handle(Handle(0u, i), k))).cast<bool>();
+              });
+              return from_mask(self, k, mask);
+            }
+            PyProgress progress("select by expr", true);
+            ProgressFn p = progress.fn();
+            return make_selection(self, false, [&](ChunkedMesh& m) {
+              return select_by_expr(
+                  m, k, [&](Handle h) { return py::bool_(fn(typed_handle(h, k))).cast<bool>(); },
+                  p);
+            });
+          },
+          py::arg("expression"),
+          ("The " + pl + " for which expression(" + lo +
+           ") is true. Calls Python once per element (each seam copy once): flexible but slow;\n"
+           "select_" +
+           pl + "_where is the vectorized form.")
+              .c_str());
+    c.def(("select_" + pl + "_where").c_str(),
+          [k](py::object self, py::function fn) {
+            if (!is_chunked(self)) {
+              const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
+              const size_t n = detail::storage_size(hm, k);
+              std::vector<uint8_t> mask(n, 0);
+              predicate_mask(fn, predicate_array(hm, k), n, 0, mask.data());
+              return from_mask(self, k, mask);
+            }
+            PyProgress progress("select where", true);
+            ProgressFn p = progress.fn();
+            return make_selection(self, true, [&](ChunkedMesh& m) {
+              return select_where(
+                  m, k,
+                  [&](const Chunk& ch, uint8_t* mask) {
+                    py::gil_scoped_acquire gil;
+                    predicate_mask(fn, predicate_array(ch.mesh, k),
+                                   detail::storage_size(ch.mesh, k), ch.id, mask);
+                  },
+                  false, p);
+            });
+          },
+          py::arg("predicate"),
+          ("The " + pl +
+           " chosen by a vectorized predicate, called once per chunk with an (n, 3) float64\n"
+           "array and returning n booleans: " +
+           (k == ElementKind::Vertex ? std::string("the positions (a read-only view, no copy)")
+            : k == ElementKind::Face ? std::string("the face centroids")
+                                     : std::string("the midpoints")) +
+           ". Rows of deleted elements are NaN. Example:\n"
+           "  mesh.select_" +
+           pl + "_where(lambda P: np.linalg.norm(P, axis=1) < 0.15)")
+              .c_str());
+    c.def(("select_" + pl + "_inside").c_str(),
+          [k](py::object self, py::object volume) {
+            const Volume v = volume_of(volume);
+            PyProgress progress("select inside", is_chunked(self));
+            ProgressFn p = progress.fn();
+            return make_selection(self, true,
+                                  [&](ChunkedMesh& m) { return select_inside(m, k, v, p); });
+          },
+          py::arg("volume"),
+          ("The " + pl +
+           " inside a volume (meshpipe.Box, meshpipe.Sphere or a BBox; closed): a vertex if its\n"
+           "position is inside, any other element if all its vertices are.")
+              .c_str());
+    for (ElementKind to : kinds) {
+      if (to == k) continue;
+      const std::string name = lo + "_to_" + kind_lower(to) + "_selection";
+      const char* arg = k == ElementKind::Vertex     ? "min_verts"
+                        : k == ElementKind::Halfedge ? "min_he"
+                        : k == ElementKind::Edge     ? "min_edges"
+                                                     : "min_faces";
+      c.def(
+          name.c_str(),
+          [k, to](py::object self, PySelection& sel, unsigned min) {
+            if (sel.sel.kind() != k)
+              throw py::value_error(std::string("expected a ") + element_kind_name(k) +
+                                    "Selection, got a " + element_kind_name(sel.sel.kind()) +
+                                    "Selection");
+            PyProgress progress("convert", is_chunked(self));
+            ProgressFn p = progress.fn();
+            return make_selection(self, true, [&](ChunkedMesh& m) {
+              return convert_selection(m, sel.sel, to, min, p);
+            });
+          },
+          py::arg("sel"), py::arg(arg) = 1,
+          ("Convert a " + std::string(element_kind_name(k)) + "Selection to a " +
+           element_kind_name(to) + "Selection: an element is selected when at least " + arg +
+           " of its " + plural[int(k)] +
+           " are (for the vertices of other elements: every vertex of a selected one).")
+              .c_str());
+    }
+  }
+  c.def(
+      "delete",
+      [](py::object self, PySelection& sel) {
+        PyProgress progress("delete", is_chunked(self));
+        DeleteOptions o;
+        o.progress = progress.fn();
+        DeleteResult r =
+            with_mesh(self, true, [&](ChunkedMesh& m) { return delete_selected(m, sel.sel, o); });
+        py::dict d;
+        d["vertices_before"] = r.vertices_before;
+        d["faces_before"] = r.faces_before;
+        d["edges_before"] = r.edges_before;
+        d["vertices"] = r.vertices;
+        d["faces"] = r.faces;
+        d["edges"] = r.edges;
+        d["boundary_edges"] = r.boundary_edges;
+        d["chunks_changed"] = r.chunks_changed;
+        return d;
+      },
+      py::arg("selection"),
+      "Delete the selected elements (vertices: with their faces; edges and halfedges: their\n"
+      "faces; faces), and the edges and vertices left without faces, then garbage-collect:\n"
+      "handles and selections made before are invalid afterwards. A store keeps the change\n"
+      "until commit(). Returns counts before and after.");
+  c.def(
+      "connected_components",
+      [](py::object self, std::string vertex_property, std::string face_property) {
+        PyProgress progress("components", is_chunked(self));
+        ComponentsOptions o;
+        o.vertex_property = vertex_property;
+        o.face_property = face_property;
+        o.progress = progress.fn();
+        ComponentsResult r =
+            with_mesh(self, true, [&](ChunkedMesh& m) { return connected_components(m, o); });
+        py::dict d;
+        d["n_components"] = r.n_components;
+        d["n_faces"] = r.n_faces;
+        d["n_vertices"] = r.n_vertices;
+        return d;
+      },
+      py::arg("vertex_property") = "", py::arg("face_property") = "",
+      "Label the connected components across chunks. Returns {'n_components': n, 'n_faces':\n"
+      "[per component], 'n_vertices': [...]}, components ordered by their smallest vertex id\n"
+      "(input order for a mesh read from a file). Give vertex_property / face_property names\n"
+      "to store each element's label as an int property.");
+  c.def(
+      "select_small_components",
+      [](py::object self, uint64_t min_faces, uint64_t min_vertices) {
+        PyProgress progress("components", is_chunked(self));
+        ProgressFn p = progress.fn();
+        return make_selection(self, true, [&](ChunkedMesh& m) {
+          return select_small_components(m, min_faces, min_vertices, p);
+        });
+      },
+      py::arg("min_faces") = 0, py::arg("min_vertices") = 0,
+      "The vertices of every component with fewer than min_faces faces or fewer than\n"
+      "min_vertices vertices (0 turns a test off): mesh.delete() of it removes them.");
+  c.def(
+      "n_selected",
+      [](py::object, PySelection& sel) { return count_selected(*sel.index, sel.sel); },
+      py::arg("selection"), "selection.n_selected().");
+}
+
+// ------------------------------------------------------------------ ChunkedMesh
+
+/// Iterator over canonical vertices or faces, chunk by chunk.
+struct ChunkIter {
+  std::shared_ptr<ChunkedMesh> mesh;
+  ElementKind kind = ElementKind::Vertex;
+  uint32_t chunk = 0;
+  std::vector<uint32_t> items;
+  size_t pos = 0;
+  bool next(Handle& out) {
+    while (pos >= items.size()) {
+      if (chunk >= mesh->n_chunks()) return false;
+      items.clear();
+      pos = 0;
+      auto p = mesh->pin(chunk);
+      if (kind == ElementKind::Vertex) {
+        for (Vertex v : p->mesh.vertices())
+          if (p->owns(v)) items.push_back(v.idx());
+      } else {
+        for (Face f : p->mesh.faces()) items.push_back(f.idx());
+      }
+      ++chunk;
+    }
+    out = Handle(chunk - 1, items[pos++]);
+    return true;
+  }
+};
+
+ChunkIter make_iter(std::shared_ptr<ChunkedMesh> mesh, ElementKind kind) {
+  ChunkIter it;
+  it.mesh = std::move(mesh);
+  it.kind = kind;
+  return it;
+}
+
+void bind_chunked_class(py::module_& m) {
+  py::class_<ChunkIter>(m, "_ChunkIterator")
+      .def("__iter__", [](py::object self) { return self; })
+      .def("__next__", [](ChunkIter& it) {
+        Handle h;
+        if (!it.next(h)) throw py::stop_iteration();
+        return typed_handle(h, it.kind);
+      });
+
+  py::class_<PyChunked> c(
+      m, "ChunkedMesh",
+      "A mesh stored as chunks (a .mps store made by `meshpipe import`), paged through a\n"
+      "cache under a memory budget. It answers the selection API exactly as an in-memory\n"
+      "Mesh does (same results), traversal across chunk seams, counts, commit() and export().\n"
+      "Handles carry their chunk: Vertex(3:12) is vertex 12 of chunk 3.");
+  c.def_static(
+      "open",
+      [](const std::string& path, std::string memory) {
+        PyChunked p;
+        const uint64_t budget = memory.empty() ? 0 : parse_memory_size(memory);
+        p.mesh = std::make_shared<ChunkedMesh>(ChunkedMesh::open(path, budget));
+        p.path = path;
+        return p;
+      },
+      py::arg("path"), py::arg("memory") = "",
+      "Open a store; memory is the cache budget (\"1G\", \"512M\"; default: MESHPIPE_MEMORY_BUDGET "
+      "or\n"
+      "half the available RAM).");
+  c.def_property_readonly(
+      "path", [](const PyChunked& p) { return p.path; }, "The store directory.");
+  c.def(
+      "n_vertices", [](const PyChunked& p) { return p.mesh->n_vertices(); },
+      "Distinct vertices (each seam vertex once).");
+  c.def(
+      "n_faces", [](const PyChunked& p) { return p.mesh->n_faces(); }, "Faces.");
+  c.def(
+      "n_edges", [](const PyChunked& p) { return p.mesh->n_edges(); }, "Distinct edges.");
+  c.def(
+      "n_halfedges", [](const PyChunked& p) { return 2 * p.mesh->n_edges(); },
+      "Distinct halfedges (2 per edge).");
+  c.def(
+      "n_boundary_edges", [](const PyChunked& p) { return p.mesh->n_boundary_edges(); },
+      "True boundary edges (chunk seams are not boundary).");
+  c.def(
+      "n_chunks", [](const PyChunked& p) { return p.mesh->n_chunks(); }, "Number of chunks.");
+  c.def(
+      "vertices",
+      [](const PyChunked& p, py::object of) -> py::object {
+        if (of.is_none()) return py::cast(make_iter(p.mesh, ElementKind::Vertex));
+        if (py::isinstance<Face>(of)) {
+          py::list l;
+          for (Vertex v : p.mesh->vertices(of.cast<Face>())) l.append(v);
+          return py::iter(l);
+        }
+        py::list l;
+        for (Vertex v : p.mesh->vertices(of.cast<Vertex>())) l.append(v);
+        return py::iter(l);
+      },
+      py::arg("of") = py::none(),
+      "vertices(): every vertex once (canonical handles), chunk by chunk; vertices(face): its\n"
+      "vertices in order; vertices(vertex): its neighbours across seams.");
+  c.def(
+      "faces",
+      [](const PyChunked& p, py::object of) -> py::object {
+        if (of.is_none()) return py::cast(make_iter(p.mesh, ElementKind::Face));
+        py::list l;
+        for (Face f : p.mesh->faces(of.cast<Vertex>())) l.append(f);
+        return py::iter(l);
+      },
+      py::arg("of") = py::none(), "faces(): every face; faces(vertex): the faces around it.");
+  c.def(
+      "position", [](const PyChunked& p, Vertex v) { return p.mesh->position(v); },
+      py::arg("vertex"), "Position of a vertex.");
+  c.def(
+      "global_id", [](const PyChunked& p, Vertex v) { return p.mesh->global_id(v); },
+      py::arg("vertex"), "The vertex's id in the imported file (seam copies share it).");
+  c.def(
+      "next_halfedge", [](const PyChunked& p, Halfedge h) { return p.mesh->next_halfedge(h); },
+      py::arg("halfedge"), "Next halfedge in the face (or along the boundary, across seams).");
+  c.def(
+      "prev_halfedge", [](const PyChunked& p, Halfedge h) { return p.mesh->prev_halfedge(h); },
+      py::arg("halfedge"), "Previous halfedge.");
+  c.def(
+      "opposite_halfedge",
+      [](const PyChunked& p, Halfedge h) { return p.mesh->opposite_halfedge(h); },
+      py::arg("halfedge"), "The opposite halfedge, in the neighbour chunk across a seam.");
+  c.def(
+      "from_vertex", [](const PyChunked& p, Halfedge h) { return p.mesh->from_vertex(h); },
+      py::arg("halfedge"), "Vertex at the halfedge's origin (canonical handle).");
+  c.def(
+      "to_vertex", [](const PyChunked& p, Halfedge h) { return p.mesh->to_vertex(h); },
+      py::arg("halfedge"), "Vertex the halfedge points to.");
+  c.def(
+      "face", [](const PyChunked& p, Halfedge h) { return p.mesh->face(h); }, py::arg("halfedge"),
+      "Face of a halfedge (invalid on the boundary).");
+  c.def(
+      "edge", [](const PyChunked&, Halfedge h) { return Edge(h.chunk(), h.idx() >> 1); },
+      py::arg("halfedge"), "Edge of a halfedge.");
+  c.def(
+      "halfedge",
+      [](const PyChunked& p, py::object x) -> py::object {
+        if (py::isinstance<Face>(x)) return py::cast(p.mesh->halfedge(x.cast<Face>()));
+        return py::cast(p.mesh->halfedge(x.cast<Vertex>()));
+      },
+      py::arg("element"),
+      "halfedge(face): one of its halfedges; halfedge(vertex): an outgoing one.");
+  c.def(
+      "is_boundary",
+      [](const PyChunked& p, py::object x) {
+        if (py::isinstance<Vertex>(x)) return p.mesh->is_boundary(x.cast<Vertex>());
+        if (py::isinstance<Halfedge>(x)) return p.mesh->is_boundary(x.cast<Halfedge>());
+        if (py::isinstance<Face>(x)) return p.mesh->is_boundary(x.cast<Face>());
+        throw py::type_error("is_boundary: a Vertex, Halfedge or Face is expected");
+      },
+      py::arg("element"), "True mesh boundary (never a chunk seam).");
+  c.def(
+      "commit",
+      [](PyChunked& p) {
+        py::gil_scoped_release r;
+        p.mesh->commit();
+      },
+      "Write the changed chunks and publish them as a new generation of the store (atomic).");
+  c.def(
+      "export",
+      [](PyChunked& p, const std::string& out) {
+        ExportOptions o;
+        o.memory_budget = p.mesh->cache() ? p.mesh->cache()->budget() : 0;
+        py::gil_scoped_release r;
+        export_store(p.path, out, o);
+      },
+      py::arg("path"),
+      "Write the last committed generation to a PLY/OBJ/STL file, seam copies welded.");
+  c.def(
+      "info", [](PyChunked& p) { return to_text(store_info(p.path)); },
+      "The `meshpipe info` report of the last committed generation.");
+  c.def("__repr__", [](const PyChunked& p) {
+    return "ChunkedMesh('" + p.path + "', " + std::to_string(p.mesh->n_vertices()) + " vertices, " +
+           std::to_string(p.mesh->n_faces()) + " faces, " + std::to_string(p.mesh->n_chunks()) +
+           " chunks)";
+  });
+  add_selection_api(c);
+}
+
+}  // namespace
+
+void bind_chunked(py::module_& m, MeshClass& mesh) {
+  py::class_<Volume> v(m, "Volume", "A region of space for select_*_inside: Box or Sphere.");
+  v.def("contains", &Volume::contains, py::arg("point"), "True if the point is inside.");
+  m.def(
+      "Box",
+      [](const Vec3& lo, const Vec3& hi) {
+        BBox b;
+        b.min = lo;
+        b.max = hi;
+        return Volume::make_box(b);
+      },
+      py::arg("min"), py::arg("max"), "An axis-aligned box volume (closed).");
+  m.def(
+      "Sphere", [](const Vec3& c, double r) { return Volume::make_sphere(c, r); },
+      py::arg("center"), py::arg("radius"), "A ball volume (closed).");
+  m.def(
+      "import_mesh",
+      [](const std::string& input, const std::string& store, std::string memory,
+         uint32_t chunk_faces, std::string tmp, bool lenient) {
+        ImportOptions o;
+        o.memory_budget = memory.empty() ? 0 : parse_memory_size(memory);
+        o.chunk_faces = chunk_faces;
+        o.tmp_dir = tmp;
+        o.read.lenient = lenient;
+        PyProgress progress("import", true);
+        o.progress = progress.fn();
+        ImportReport r;
+        {
+          py::gil_scoped_release release;
+          r = import_mesh(input, store, o);
+        }
+        py::dict d;
+        d["vertices"] = r.vertices;
+        d["faces"] = r.faces;
+        d["edges"] = r.edges;
+        d["boundary_edges"] = r.boundary_edges;
+        d["chunks"] = r.chunks;
+        d["seam_vertices"] = r.seam_vertices;
+        d["seconds"] = r.seconds;
+        d["peak_rss_bytes"] = r.peak_rss_bytes;
+        return d;
+      },
+      py::arg("input"), py::arg("store"), py::arg("memory") = "",
+      py::arg("chunk_faces") = 131072, py::arg("tmp") = "", py::arg("lenient") = false,
+      "Import a PLY/OBJ/STL file of any size into a new store (as `meshpipe import`), within\n"
+      "the memory budget (\"1G\"; default MESHPIPE_MEMORY_BUDGET or half the available RAM).\n"
+      "Returns the counts. Ctrl-C cancels and removes the unfinished store.");
+  bind_selection(m);
+  bind_chunked_class(m);
+  add_selection_api(mesh);
+  mesh.def(
+      "commit", [](HalfedgeMesh&) {},
+      "Nothing to publish for an in-memory mesh (save() writes a file); here so that a script\n"
+      "runs unchanged on a Mesh and on a ChunkedMesh.");
+  mesh.def(
+      "n_chunks", [](const HalfedgeMesh&) { return 1; }, "1: an in-memory mesh is one chunk.");
+}
+
+}  // namespace meshpipe::python
