@@ -892,12 +892,18 @@ void bind_chunked_class(py::module_& m) {
       py::arg("halfedge"), "Edge of a halfedge.");
   c.def(
       "halfedge",
-      [](const PyChunked& p, py::object x) -> py::object {
+      [](const PyChunked& p, py::object x, unsigned i) -> py::object {
         if (py::isinstance<Face>(x)) return py::cast(p.mesh->halfedge(x.cast<Face>()));
+        if (py::isinstance<Edge>(x)) {
+          if (i > 1) throw py::index_error("halfedge(edge, i): i must be 0 or 1");
+          const Edge e = x.cast<Edge>();
+          return py::cast(Halfedge(e.chunk(), (e.idx() << 1) | i));
+        }
         return py::cast(p.mesh->halfedge(x.cast<Vertex>()));
       },
-      py::arg("element"),
-      "halfedge(face): one of its halfedges; halfedge(vertex): an outgoing one.");
+      py::arg("element"), py::arg("i") = 0,
+      "halfedge(face): one of its halfedges; halfedge(vertex): an outgoing one;\n"
+      "halfedge(edge, i): its halfedge i (0 or 1).");
   c.def(
       "is_boundary",
       [](const PyChunked& p, py::object x) {
@@ -979,8 +985,8 @@ void bind_chunked(py::module_& m, MeshClass& mesh) {
         d["peak_rss_bytes"] = r.peak_rss_bytes;
         return d;
       },
-      py::arg("input"), py::arg("store"), py::arg("memory") = "",
-      py::arg("chunk_faces") = 131072, py::arg("tmp") = "", py::arg("lenient") = false,
+      py::arg("input"), py::arg("store"), py::arg("memory") = "", py::arg("chunk_faces") = 131072,
+      py::arg("tmp") = "", py::arg("lenient") = false,
       "Import a PLY/OBJ/STL file of any size into a new store (as `meshpipe import`), within\n"
       "the memory budget (\"1G\"; default MESHPIPE_MEMORY_BUDGET or half the available RAM).\n"
       "Returns the counts. Ctrl-C cancels and removes the unfinished store.");
