@@ -161,6 +161,10 @@ void ChunkedMesh::connectivity_changed() {
   impl_->by_global.clear();
 }
 
+void ChunkedMesh::set_property_schemas(std::vector<PropertySchema> schemas) {
+  if (impl_->store) impl_->store->staged().properties = std::move(schemas);
+}
+
 void ChunkedMesh::set_counts(uint64_t vertices, uint64_t faces, uint64_t edges,
                              uint64_t boundary_edges, uint64_t seam_vertices) {
   impl_->n_vertices = vertices;

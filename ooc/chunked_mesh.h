@@ -100,6 +100,8 @@ class ChunkedMesh {
   /// demand anyway).
   void connectivity_changed();
   /// Set the exact counts after an operation that computed them (a store's manifest too).
+  /// Record the user properties the chunks carry (a store's manifest; nothing in memory).
+  void set_property_schemas(std::vector<PropertySchema> schemas);
   void set_counts(uint64_t vertices, uint64_t faces, uint64_t edges, uint64_t boundary_edges,
                   uint64_t seam_vertices);
 

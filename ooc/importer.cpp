@@ -22,8 +22,6 @@
 #include <thread>
 
 #include "core/memory.h"
-#include <malloc.h>
-#define TRACE(...) do { if (getenv("MP_TRACE")) { fprintf(stderr, "[trace rss %.0f MiB] ", current_rss_bytes()/1048576.0); fprintf(stderr, __VA_ARGS__); fputc(10, stderr);} } while(0)
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/chunk_codec.h"
@@ -458,7 +456,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     temp_bytes += buckets.bytes() + nv * 4;
     fs::remove(fpath);  // routed: the face spool is no longer needed
 
-    lap("route"); TRACE("after route");
+    lap("route");
     // ---------------------------------------------------------------- pass 4: build chunks
     Store store = Store::create(store_path);
     created_store = true;
@@ -653,19 +651,12 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     if (cancel) throw Cancelled();
 
     lap("build");
-    {
-      uint64_t sv=0, sb=0; for (auto& s : summaries) sv += s.seam.vertices.capacity(), sb += s.seam.borders.capacity();
-      TRACE("after build: kept %.0f MiB, seam vertex recs %llu (%.0f MiB) border recs %llu (%.0f MiB)", kept_bytes/1048576.0, (unsigned long long)sv, sv*16/1048576.0, (unsigned long long)sb, sb*sizeof(SeamBorder)/1048576.0);
-      malloc_trim(0);
-      TRACE("after trim");
-    }
     // ---- match seams: vertex copies and border twins
     std::vector<SeamRecords> records(L);
     for (uint32_t c = 0; c < L; ++c) records[c] = std::move(summaries[c].seam);
     SeamMatchStats match_stats;
     std::vector<SeamTable> seams = match_seams(records, &match_stats);
     release(records);
-    TRACE("after match peak %.0f", peak_rss_bytes()/1048576.0);
     rep.unmatched_borders = match_stats.unmatched_borders;
     const uint64_t distinct_seam = match_stats.seam_vertices;
     const uint64_t matched = match_stats.matched_borders;

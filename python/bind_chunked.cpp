@@ -15,6 +15,7 @@
 #include <filesystem>
 
 #include "bind.h"
+#include "bind_chunked.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/export.h"
 #include "ooc/importer.h"
@@ -27,12 +28,6 @@
 namespace meshpipe::python {
 
 namespace {
-
-/// The Python ChunkedMesh: shared so that selections and pinned arrays keep it alive.
-struct PyChunked {
-  std::shared_ptr<ChunkedMesh> mesh;
-  std::string path;
-};
 
 // ------------------------------------------------------------------ progress
 
@@ -939,6 +934,7 @@ void bind_chunked_class(py::module_& m) {
            " chunks)";
   });
   add_selection_api(c);
+  bind_chunked_properties(m, c);
 }
 
 }  // namespace

@@ -328,3 +328,47 @@ def test_open_dispatches_and_names_bad_paths(tmp_path):
         mp.open(str(tmp_path))
     with pytest.raises(OSError):
         mp.open(str(tmp_path / "missing.ply"))
+
+
+def test_listing4_5_properties_on_a_store(pair, tmp_path):
+    import shutil
+
+    store = str(tmp_path / "props.mps")
+    shutil.copytree(pair, store)
+    mesh = mp.open(store, memory="1536K")
+    # Listing 5 as printed, on a store
+    prop = mesh.add_edge_vec3_property("my_prop")
+    e = next(iter(mesh.select_boundary_edges()))
+    prop[e] = mp.Vec3(1.0, 1.0, 1.0)
+    assert prop[e] == mp.Vec3(1, 1, 1)
+    assert mesh.has_edge_vec3_property("my_prop") and not mesh.has_edge_float_property("my_prop")
+    with pytest.raises(ValueError, match="exists"):
+        mesh.add_edge_vec3_property("my_prop")
+    # per-vertex values through one array, then through the file written by export
+    q = mesh.add_vertex_float_property("height", -1.0)
+    assert set(q.to_numpy().tolist()) == {-1.0}
+    ys = np.array([mesh.position(v).y for v in mesh.vertices()])
+    q.from_numpy(ys)
+    assert np.allclose(q.to_numpy(), ys.astype(np.float32))
+    # per chunk: read-only views, writes through set_array keep seam copies equal
+    c = mesh.n_chunks() // 2
+    view = q.array(c)
+    assert not view.flags.writeable
+    q.set_array(c, np.asarray(view) * 0 + 7.0)
+    # the chunk's own vertices take 7; copies of vertices owned elsewhere keep their owner's
+    after = q.array(c)
+    assert 0.5 < np.mean(after == 7.0) < 1.0
+    for v in list(mesh.vertices())[:50]:
+        assert q[v] in (7.0, np.float32(mesh.position(v).y))
+    mesh.commit()
+    out = str(tmp_path / "props.ply")
+    mp.open(store).export(out)
+    back = mp.load(out)
+    h = back.get_vertex_float_property("height")
+    assert h is not None
+    vals = h.array()
+    ys_back = back.points()[:, 1]
+    # every vertex carries 7 (the rewritten chunk, seam copies included) or its own height
+    ok = np.isclose(vals, 7.0) | np.isclose(vals, ys_back.astype(np.float32))
+    assert ok.all() and np.isclose(vals, 7.0).sum() > 0
+    assert mp.open(store).remove_vertex_float_property("height")
