@@ -1,7 +1,11 @@
 #include "tools/cli.h"
 
+#include <unistd.h>
 #include <algorithm>
+
+#include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <functional>
@@ -20,6 +24,8 @@
 #include "ops/mesh_info.h"
 #include "tools/progress.h"
 #include "tools/synth.h"
+
+namespace fs = std::filesystem;
 
 namespace meshpipe {
 
@@ -43,6 +49,9 @@ const char* kUsage =
     "  convert IN OUT [--lenient] [--ply-format ascii|binary_little_endian|binary_big_endian]\n"
     "                 [--stl-ascii]\n"
     "      convert between PLY, OBJ and STL, keeping every attribute both formats can hold\n"
+    "  run [--memory SIZE] SCRIPT.py [ARGS...]\n"
+    "      run a Python pipeline script with the meshpipe module (sys.argv = SCRIPT ARGS);\n"
+    "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  synth OUT --faces N [--seed S] [--open] [--holes H] [--noise X]\n"
     "      write a scan-like mesh of about N faces (streaming: any size, little memory)\n"
     "  help | --help     this text\n"
@@ -284,6 +293,41 @@ int cmd_synth(int argc, char** argv) {
   return 0;
 }
 
+/// meshpipe run [--memory SIZE] SCRIPT [ARGS...]: exec the Python interpreter the module was
+/// built for, with the build tree's module first on the path when it is there.
+int cmd_run(int argc, char** argv) {
+  int i = 2;
+  std::string memory;
+  while (i < argc && std::strncmp(argv[i], "--", 2) == 0) {
+    const std::string o = argv[i];
+    if (o == "--memory" && i + 1 < argc) {
+      memory = argv[i + 1];
+      parse_memory_size(memory);  // a bad size is a usage error here, not in the script
+      i += 2;
+    } else {
+      throw UsageError("run: unknown option " + o + " (options go before the script)");
+    }
+  }
+  if (i >= argc) throw UsageError("run: a script is needed");
+  if (!fs::exists(argv[i])) throw IoError(std::string(argv[i]) + ": no such script");
+  if (!memory.empty()) ::setenv("MESHPIPE_MEMORY_BUDGET", memory.c_str(), 1);
+#ifdef MESHPIPE_BUILD_PYTHONPATH
+  if (fs::exists(std::string(MESHPIPE_BUILD_PYTHONPATH) + "/meshpipe/__init__.py")) {
+    std::string path = MESHPIPE_BUILD_PYTHONPATH;
+    if (const char* old = std::getenv("PYTHONPATH"); old && *old) path += std::string(":") + old;
+    ::setenv("PYTHONPATH", path.c_str(), 1);
+  }
+#endif
+  std::vector<char*> args;
+  std::string python = MESHPIPE_PYTHON;
+  args.push_back(python.data());
+  for (int k = i; k < argc; ++k) args.push_back(argv[k]);
+  args.push_back(nullptr);
+  std::fflush(nullptr);
+  ::execv(python.c_str(), args.data());
+  throw IoError(python + ": cannot run the Python interpreter: " + std::strerror(errno));
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -308,6 +352,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "import") return cmd_import(argc, argv);
     if (cmd == "export") return cmd_export(argc, argv);
     if (cmd == "verify") return cmd_verify(argc, argv);
+    if (cmd == "run") return cmd_run(argc, argv);
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::fprintf(stderr, "meshpipe: %s\n\n%s", e.what(), kUsage);

@@ -372,3 +372,25 @@ def test_listing4_5_properties_on_a_store(pair, tmp_path):
     ok = np.isclose(vals, 7.0) | np.isclose(vals, ys_back.astype(np.float32))
     assert ok.all() and np.isclose(vals, 7.0).sum() > 0
     assert mp.open(store).remove_vertex_float_property("height")
+
+
+def test_meshpipe_run_executes_a_pipeline_script(tmp_path):
+    import shutil
+    import subprocess
+
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if not exe or not os.path.exists(BUNNY):
+        pytest.skip("no meshpipe executable or no bunny")
+    script = tmp_path / "pipe.py"
+    script.write_text(
+        "import sys, meshpipe as mp\n"
+        "mesh = mp.open(sys.argv[1])\n"
+        "mesh.delete(mesh.select_small_components(min_faces=int(sys.argv[2])))\n"
+        "print(mesh.n_vertices(), mesh.n_faces())\n"
+    )
+    r = subprocess.run([exe, "run", "--memory", "64M", str(script), BUNNY, "500"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["34834", "69451"]
+    r = subprocess.run([exe, "run", str(tmp_path / "missing.py")], capture_output=True, text=True)
+    assert r.returncode == 1 and "missing.py" in r.stderr
