@@ -161,6 +161,39 @@ void ChunkedMesh::connectivity_changed() {
   impl_->by_global.clear();
 }
 
+namespace {
+Store& store_of(const std::unique_ptr<Store>& s, const char* what) {
+  if (!s)
+    throw InvalidArgument(std::string(what) +
+                          ": an in-memory mesh has no store to keep "
+                          "selections in (Selection.save(path) writes a file)");
+  return *s;
+}
+}  // namespace
+
+void ChunkedMesh::save_selection(const std::string& name, const Selection& sel) {
+  store_of(impl_->store, "save_selection")
+      .write_selection(name, sel.kind(), sel.bits().serialize());
+}
+
+Selection ChunkedMesh::load_selection(const std::string& name) const {
+  Store& st = store_of(impl_->store, "load_selection");
+  ElementKind kind;
+  std::vector<uint8_t> bytes = st.read_selection(name, &kind);
+  return Selection(kind, ChunkedBitset::parse(bytes, st.path() + " selection '" + name + "'"));
+}
+
+std::vector<std::string> ChunkedMesh::saved_selections() const {
+  std::vector<std::string> out;
+  if (impl_->store)
+    for (auto& s : impl_->store->manifest().selections) out.push_back(s.name);
+  return out;
+}
+
+bool ChunkedMesh::remove_saved_selection(const std::string& name) {
+  return store_of(impl_->store, "remove_selection").remove_selection(name);
+}
+
 void ChunkedMesh::set_property_schemas(std::vector<PropertySchema> schemas) {
   if (impl_->store) impl_->store->staged().properties = std::move(schemas);
 }

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "core/halfedge_mesh.h"
+#include "core/selection.h"
 #include "ooc/chunk.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/manifest.h"
@@ -100,6 +101,18 @@ class ChunkedMesh {
   /// demand anyway).
   void connectivity_changed();
   /// Set the exact counts after an operation that computed them (a store's manifest too).
+  // ---------------------------------------------------------------- saved selections (stores)
+  /// Save `sel` in the store under `name` (replacing one of that name); commit() publishes it.
+  /// @throws InvalidArgument for an in-memory mesh or an empty name
+  void save_selection(const std::string& name, const Selection& sel);
+  /// The selection saved under `name`. @throws InvalidArgument if there is none (or for an
+  /// in-memory mesh), FormatError if its file is damaged
+  Selection load_selection(const std::string& name) const;
+  /// Names of the saved selections.
+  std::vector<std::string> saved_selections() const;
+  /// Forget a saved selection (at the next commit); false if there was none.
+  bool remove_saved_selection(const std::string& name);
+
   /// Record the user properties the chunks carry (a store's manifest; nothing in memory).
   void set_property_schemas(std::vector<PropertySchema> schemas);
   void set_counts(uint64_t vertices, uint64_t faces, uint64_t edges, uint64_t boundary_edges,

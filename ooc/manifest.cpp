@@ -286,7 +286,14 @@ std::string manifest_to_json(const Manifest& m) {
     props.push_back(
         {{"kind", kind_name(p.kind)}, {"name", p.name}, {"type", property_type_name(p.type)}});
   j["properties"] = props;
-  j["selections"] = m.selections;
+  json sels = json::array();
+  for (auto& x : m.selections)
+    sels.push_back({{"name", x.name},
+                    {"kind", kind_name(x.kind)},
+                    {"file", x.file},
+                    {"bytes", x.bytes},
+                    {"checksum", x.checksum}});
+  j["selections"] = sels;
   return j.dump(1, '\t') + "\n";
 }
 
@@ -363,7 +370,18 @@ Manifest manifest_from_json(const std::string& text, const std::string& where) {
       m.properties[i].type = n["type"].property_type();
     }
   }
-  m.selections = root["selections"].strings();
+  {
+    Node ss = root["selections"];
+    m.selections.resize(ss.size());
+    for (size_t i = 0; i < m.selections.size(); ++i) {
+      Node n = ss.at(i);
+      m.selections[i].name = n["name"].str();
+      m.selections[i].kind = n["kind"].kind();
+      m.selections[i].file = n["file"].str();
+      m.selections[i].bytes = n["bytes"].u64();
+      m.selections[i].checksum = n["checksum"].u64();
+    }
+  }
   return m;
 }
 

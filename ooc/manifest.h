@@ -42,6 +42,20 @@ struct PropertySchema {
   PropertyType type = PropertyType::Float;
 };
 
+/// A selection saved in the store by name: its bitset (ChunkedBitset::serialize) in a file of
+/// its own under chunks/, written copy-on-write like the chunks.
+struct SavedSelection {
+  std::string name;
+  ElementKind kind = ElementKind::Vertex;
+  std::string file;       ///< relative to the store directory
+  uint64_t bytes = 0;     ///< file size
+  uint64_t checksum = 0;  ///< xxHash64 of the file
+  bool operator==(const SavedSelection& o) const {
+    return name == o.name && kind == o.kind && file == o.file && bytes == o.bytes &&
+           checksum == o.checksum;
+  }
+};
+
 /// Node of the spatial partition (kd-tree over face centroids). Inner nodes split `axis` at
 /// `split` (left: coordinate < split); leaves have `chunk` >= 0.
 struct PartitionNode {
@@ -67,7 +81,7 @@ struct Manifest {
   std::vector<PartitionNode> partition;
   std::vector<ChunkInfo> chunks;  ///< indexed by chunk id
   std::vector<PropertySchema> properties;
-  std::vector<std::string> selections;  ///< names of saved selections (later issue)
+  std::vector<SavedSelection> selections;  ///< saved selections, by name
 };
 
 /// Serialize to JSON text.

@@ -6,7 +6,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -250,6 +252,80 @@ ChunkInfo Store::write_chunk(const Chunk& chunk) {
   return info;
 }
 
+SavedSelection Store::write_selection(const std::string& name, ElementKind kind,
+                                      const std::vector<uint8_t>& bytes) {
+  if (name.empty()) throw InvalidArgument("a saved selection needs a name");
+  uint64_t generation;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    generation = impl_->committed.generation + 1;
+  }
+  // A file name from the selection name: safe characters kept, a hash for uniqueness.
+  std::string safe;
+  for (char ch : name.substr(0, 40))
+    safe += (std::isalnum(static_cast<unsigned char>(ch)) || ch == '-' || ch == '_') ? ch : '_';
+  char hash[17];
+  std::snprintf(hash, sizeof hash, "%016llx",
+                static_cast<unsigned long long>(xxhash64(name.data(), name.size())));
+  SavedSelection sel;
+  sel.name = name;
+  sel.kind = kind;
+  sel.file = "chunks/sel_" + safe + "_" + hash + "_g" + std::to_string(generation) + ".bin";
+  sel.bytes = bytes.size();
+  sel.checksum = xxhash64(bytes.data(), bytes.size());
+  const std::string path = impl_->path + "/" + sel.file;
+  const std::string tmp = path + "." + std::to_string(::getpid()) + "." +
+                          std::to_string(g_tmp_counter.fetch_add(1)) + ".tmp";
+  write_file_atomic(path, tmp, bytes.data(), bytes.size());
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  auto& v = impl_->staged.selections;
+  auto it =
+      std::find_if(v.begin(), v.end(), [&](const SavedSelection& x) { return x.name == name; });
+  if (it != v.end())
+    *it = sel;
+  else
+    v.push_back(sel);
+  return sel;
+}
+
+std::vector<uint8_t> Store::read_selection(const std::string& name, ElementKind* kind) const {
+  SavedSelection sel;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    const auto& v = impl_->staged.selections;
+    auto it =
+        std::find_if(v.begin(), v.end(), [&](const SavedSelection& x) { return x.name == name; });
+    if (it == v.end())
+      throw InvalidArgument("store '" + impl_->path + "' has no saved selection '" + name + "'");
+    sel = *it;
+  }
+  const std::string path = impl_->path + "/" + sel.file;
+  std::vector<uint8_t> bytes;
+  try {
+    bytes = read_file(path);
+  } catch (const IoError& e) {
+    throw FormatError(path, "selection '" + name + "'", e.what());
+  }
+  if (bytes.size() != sel.bytes)
+    throw FormatError(path, "selection '" + name + "'",
+                      "file has " + std::to_string(bytes.size()) + " bytes, the manifest says " +
+                          std::to_string(sel.bytes));
+  if (xxhash64(bytes.data(), bytes.size()) != sel.checksum)
+    throw FormatError(path, "selection '" + name + "'", "checksum mismatch");
+  if (kind) *kind = sel.kind;
+  return bytes;
+}
+
+bool Store::remove_selection(const std::string& name) {
+  std::lock_guard<std::mutex> lock(impl_->mu);
+  auto& v = impl_->staged.selections;
+  auto it =
+      std::find_if(v.begin(), v.end(), [&](const SavedSelection& x) { return x.name == name; });
+  if (it == v.end()) return false;
+  v.erase(it);
+  return true;
+}
+
 void Store::commit() {
   std::lock_guard<std::mutex> lock(impl_->mu);
   Manifest next = impl_->staged;
@@ -269,6 +345,8 @@ size_t Store::collect_garbage() {
     for (auto* m : {&impl_->committed, &impl_->staged})
       for (auto& c : m->chunks)
         if (!c.file.empty()) live.insert(c.file);
+    for (auto* m : {&impl_->committed, &impl_->staged})
+      for (auto& x : m->selections) live.insert(x.file);
   }
   size_t removed = 0;
   const std::string dir = impl_->path + "/chunks";

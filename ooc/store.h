@@ -77,6 +77,19 @@ class Store {
   /// @throws InvalidArgument if the chunk mesh has garbage (collect it first), or a property
   ///         has a type the store cannot hold; IoError if the file cannot be written
   ChunkInfo write_chunk(const Chunk& chunk);
+  /// Save a selection under `name` in the staged generation (replacing one of that name): its
+  /// bytes go to a new immutable file (fsynced), the manifest entry is staged; commit()
+  /// publishes it. @param bytes  ChunkedBitset::serialize() of the selection
+  /// @throws InvalidArgument for an empty name; IoError if the file cannot be written
+  SavedSelection write_selection(const std::string& name, ElementKind kind,
+                                 const std::vector<uint8_t>& bytes);
+  /// The bytes of the saved selection `name` of the staged manifest, checked against the
+  /// manifest's size and checksum. @throws InvalidArgument if there is none of that name;
+  /// FormatError naming the file and "selection '<name>'" on a missing file or a mismatch
+  std::vector<uint8_t> read_selection(const std::string& name, ElementKind* kind) const;
+  /// Drop the saved selection `name` from the staged manifest; false if there was none.
+  bool remove_selection(const std::string& name);
+
   /// Publish the staged manifest as generation + 1, atomically and durably (manifest.json.tmp,
   /// fsync, rename over manifest.json, fsync the directory). Call it when no write_chunk() is
   /// running. @throws IoError (the committed generation is then unchanged)

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <numeric>
 
+#include "core/selection.h"
 #include "ooc/chunk_codec.h"
 #include "ooc/store.h"
 #include "ooc/store_io.h"
@@ -347,6 +348,48 @@ VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
     rep.begin_chunk();
     cross_check(static_cast<uint32_t>(i), summaries, rep);
     rep.end_chunk(static_cast<uint32_t>(i));
+  }
+  // Saved selections: checksum, and a layout that fits the chunks (the bitset has one entry
+  // per chunk, sized like the chunk's elements of its kind).
+  for (const SavedSelection& sel : m.selections) {
+    const std::string where = "selection '" + sel.name + "'";
+    const std::string file = path + "/" + sel.file;
+    std::vector<uint8_t> bytes;
+    try {
+      bytes = store_io::read_file(file);
+    } catch (const IoError& e) {
+      report.problems.push_back(where + ": " + e.what());
+      continue;
+    }
+    report.bytes_checked += bytes.size();
+    if (bytes.size() != sel.bytes || xxhash64(bytes.data(), bytes.size()) != sel.checksum) {
+      report.problems.push_back(where + ": size or checksum does not match the manifest (" + file +
+                                ")");
+      continue;
+    }
+    try {
+      ChunkedBitset b = ChunkedBitset::parse(bytes, file);
+      if (b.n_chunks() != n) {
+        report.problems.push_back(where + ": has " + str(b.n_chunks()) + " chunks, the store " +
+                                  str(n));
+        continue;
+      }
+      for (size_t i = 0; i < n; ++i) {
+        const ChunkInfo& c = m.chunks[i];
+        const uint64_t expect = sel.kind == ElementKind::Vertex ? c.vertices
+                                : sel.kind == ElementKind::Face ? c.faces
+                                : sel.kind == ElementKind::Edge ? c.edges
+                                                                : 2 * c.edges;
+        if (b.chunk_size(static_cast<uint32_t>(i)) != expect) {
+          report.problems.push_back(
+              where + ": chunk " + str(i) + " has " + str(b.chunk_size(static_cast<uint32_t>(i))) +
+              " entries, the chunk " + str(expect) + " elements (saved before the mesh changed?)");
+          break;
+        }
+      }
+    } catch (const FormatError& e) {
+      report.problems.push_back(where + ": " + e.what());
+    }
   }
   tick(1);
   return report;

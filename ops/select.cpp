@@ -4,6 +4,7 @@
 #include "ops/select.h"
 
 #include <algorithm>
+#include <cstring>
 
 namespace meshpipe {
 
@@ -175,6 +176,22 @@ void invert_selection(const SeamIndex& index, Selection& sel) {
   check_selection(index, sel, "invert");
   sel.invert();
   if (sel.kind() == ElementKind::Halfedge) sync_copies(index, sel, CopyRule::Owner);
+}
+
+std::vector<uint8_t> selection_to_bytes(const Selection& sel) {
+  std::vector<uint8_t> out = {'M', 'P', 'S', 'L', static_cast<uint8_t>(sel.kind())};
+  const std::vector<uint8_t> b = sel.bits().serialize();
+  out.insert(out.end(), b.begin(), b.end());
+  return out;
+}
+
+Selection selection_from_bytes(const std::vector<uint8_t>& bytes, const std::string& source) {
+  if (bytes.size() < 5 || std::memcmp(bytes.data(), "MPSL", 4) != 0)
+    throw FormatError(source, "byte 0", "not a MeshPipe selection file (no MPSL header)");
+  if (bytes[4] > 3)
+    throw FormatError(source, "byte 4", "unknown element kind " + std::to_string(bytes[4]));
+  return Selection(static_cast<ElementKind>(bytes[4]),
+                   ChunkedBitset::parse(bytes.data() + 5, bytes.size() - 5, source));
 }
 
 Selection empty_selection(const SeamIndex& index, ElementKind kind) {

@@ -100,6 +100,13 @@ Selection select_where(const ChunkedMesh& mesh, ElementKind kind, const ChunkPre
 Selection select_inside(const ChunkedMesh& mesh, ElementKind kind, const Volume& volume,
                         const ProgressFn& progress = {});
 
+/// A selection as the bytes of a selection file: "MPSL", u8 element kind, then
+/// ChunkedBitset::serialize().
+std::vector<uint8_t> selection_to_bytes(const Selection& sel);
+/// Parse selection_to_bytes() output. @param source  names the bytes in errors
+/// @throws FormatError naming `source` on bad or truncated bytes
+Selection selection_from_bytes(const std::vector<uint8_t>& bytes, const std::string& source);
+
 namespace detail {
 /// Fill `out` chunk by chunk: fn(chunk, mask) with mask zeroed, sized to the chunk's storage of
 /// out.kind(); non-canonical entries are then cleared and copies synced with `rule`.

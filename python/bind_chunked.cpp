@@ -11,7 +11,10 @@
 #include <pybind11/stl/filesystem.h>
 #include <unistd.h>
 
+#include <cerrno>
+#include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 
 #include "bind.h"
@@ -453,6 +456,19 @@ void bind_selection(py::module_& m) {
       "Set the selection from a bool array laid out as to_numpy() gives it (seam copies take\n"
       "their owner's value). Returns the selection.");
   c.def(
+      "save",
+      [](const PySelection& s, const std::string& path) {
+        const std::vector<uint8_t> b = selection_to_bytes(s.sel);
+        FILE* f = std::fopen(path.c_str(), "wb");
+        if (!f) throw IoError(path + ": cannot create: " + std::strerror(errno));
+        const bool ok = std::fwrite(b.data(), 1, b.size(), f) == b.size();
+        if (std::fclose(f) != 0 || !ok) throw IoError(path + ": write failed");
+      },
+      py::arg("path"),
+      "Write the selection to a file; mesh.load_selection(path) reads it back on the same mesh\n"
+      "(or on the same scan loaded again). A store keeps selections by name: see\n"
+      "ChunkedMesh.save_selection.");
+  c.def(
       "memory_bytes", [](const PySelection& s) { return s.sel.bits().memory_bytes(); },
       "Bytes the bitset holds.");
   bind_selection_kind<0>(m, "VertexSelection");
@@ -747,6 +763,42 @@ void add_selection_api(Class& c) {
       "The vertices of every component with fewer than min_faces faces or fewer than\n"
       "min_vertices vertices (0 turns a test off): mesh.delete() of it removes them.");
   c.def(
+      "load_selection",
+      [](py::object self, const std::string& name) {
+        Selection s(ElementKind::Vertex, std::vector<uint64_t>{});
+        bool from_store = false;
+        if (is_chunked(self)) {
+          auto& m = *self.cast<PyChunked&>().mesh;
+          for (auto& n : m.saved_selections())
+            if (n == name) from_store = true;
+          if (from_store) s = m.load_selection(name);
+        }
+        if (!from_store) {
+          FILE* f = std::fopen(name.c_str(), "rb");
+          if (!f)
+            throw IoError(name + ": no saved selection of that name" +
+                          std::string(is_chunked(self) ? " in the store, and no such file" : "") +
+                          ": " + std::strerror(errno));
+          std::vector<uint8_t> bytes;
+          uint8_t buf[1 << 16];
+          size_t n;
+          while ((n = std::fread(buf, 1, sizeof buf, f)) > 0)
+            bytes.insert(bytes.end(), buf, buf + n);
+          std::fclose(f);
+          s = selection_from_bytes(bytes, name);
+        }
+        return make_selection(self, false, [&](ChunkedMesh& m) {
+          auto ix = m.seam_index();
+          check_selection(*ix, s, "load_selection");
+          sync_copies(*ix, s, CopyRule::Owner);
+          return s;
+        });
+      },
+      py::arg("name"),
+      "A saved selection: by name from a store (ChunkedMesh), or from a file written by\n"
+      "Selection.save(path). ValueError if it was saved for another mesh or before the mesh\n"
+      "changed.");
+  c.def(
       "n_selected",
       [](py::object, PySelection& sel) { return count_selected(*sel.index, sel.sel); },
       py::arg("selection"), "selection.n_selected().");
@@ -933,6 +985,22 @@ void bind_chunked_class(py::module_& m) {
            std::to_string(p.mesh->n_faces()) + " faces, " + std::to_string(p.mesh->n_chunks()) +
            " chunks)";
   });
+  c.def(
+      "save_selection",
+      [](PyChunked& p, PySelection& sel, const std::string& name) {
+        check_selection(*p.mesh->seam_index(), sel.sel, "save_selection");
+        p.mesh->save_selection(name, sel.sel);
+      },
+      py::arg("selection"), py::arg("name"),
+      "Keep a selection in the store under `name` (replacing one of that name); commit()\n"
+      "publishes it, load_selection(name) reads it back, also after reopening the store.");
+  c.def(
+      "saved_selections", [](const PyChunked& p) { return p.mesh->saved_selections(); },
+      "Names of the selections saved in the store.");
+  c.def(
+      "remove_selection",
+      [](PyChunked& p, const std::string& name) { return p.mesh->remove_saved_selection(name); },
+      py::arg("name"), "Forget a saved selection (at the next commit); False if there was none.");
   add_selection_api(c);
   bind_chunked_properties(m, c);
 }

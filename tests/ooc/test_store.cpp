@@ -581,7 +581,7 @@ Manifest full_manifest() {
                   {ElementKind::Face, "material", PropertyType::Int},
                   {ElementKind::Halfedge, "uv", PropertyType::Vec2},
                   {ElementKind::Edge, "crease", PropertyType::Double}};
-  m.selections = {"lasso 1"};
+  m.selections = {{"lasso 1", ElementKind::Face, "chunks/sel_lasso_1_00ff_g3.bin", 120, 77}};
   return m;
 }
 

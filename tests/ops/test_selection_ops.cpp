@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <set>
 
@@ -366,6 +367,55 @@ TEST(SelectionOps, ComponentsOfSeparatePiecesAcrossChunks) {
       ASSERT_EQ(lab[f], int(x / 2.0 + 1e-9)) << "chunk " << c.id;
     }
   });
+  fs::remove_all(store);
+  fs::remove(ply);
+}
+
+TEST(SelectionOps, SavedSelectionsAreVerifiedAndSurviveGarbageCollection) {
+  HalfedgeMesh m;
+  std::vector<Vertex> v;
+  for (int j = 0; j <= 20; ++j)
+    for (int i = 0; i <= 20; ++i) v.push_back(m.add_vertex(Vec3(i, j, 0)));
+  for (int j = 0; j < 20; ++j)
+    for (int i = 0; i < 20; ++i) {
+      m.add_triangle(v[j * 21 + i], v[j * 21 + i + 1], v[(j + 1) * 21 + i + 1]);
+      m.add_triangle(v[j * 21 + i], v[(j + 1) * 21 + i + 1], v[(j + 1) * 21 + i]);
+    }
+  std::string ply = tmp("grid.ply");
+  {
+    PlyWriter w(ply);
+    emit_mesh(m, w);
+  }
+  std::string store = import_store(ply, "grid.mps", 100);
+  {
+    ChunkedMesh st = ChunkedMesh::open(store, 1 << 20);
+    Selection b = select_boundary(st, ElementKind::Vertex);
+    st.save_selection("rim", b);
+    st.commit();
+    Store s = Store::open(store);
+    s.collect_garbage();  // the saved selection's file is referenced: it stays
+    ASSERT_EQ(s.manifest().selections.size(), 1u);
+    EXPECT_TRUE(fs::exists(store + "/" + s.manifest().selections[0].file));
+    ChunkedMesh again = ChunkedMesh::open(store, 1 << 20);
+    Selection back = again.load_selection("rim");
+    EXPECT_TRUE(back == b);
+    EXPECT_EQ(count_selected(*again.seam_index(), back), 80u);  // 4 sides of 20 edges
+    EXPECT_TRUE(verify_store(store).ok());
+    EXPECT_THROW(again.load_selection("none"), InvalidArgument);
+  }
+  // Flip a byte of the saved selection: verify names it.
+  Manifest man = Store::open(store).manifest();
+  ASSERT_EQ(man.selections.size(), 1u);
+  const std::string f = store + "/" + man.selections[0].file;
+  {
+    std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
+    io.seekp(-1, std::ios::end);
+    io.put(char(0x5a));
+  }
+  VerifyReport r = verify_store(store);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.problems[0].find("selection 'rim'"), std::string::npos) << r.problems[0];
+  EXPECT_THROW(ChunkedMesh::open(store, 1 << 20).load_selection("rim"), FormatError);
   fs::remove_all(store);
   fs::remove(ply);
 }

@@ -394,3 +394,49 @@ def test_meshpipe_run_executes_a_pipeline_script(tmp_path):
     assert r.stdout.split() == ["34834", "69451"]
     r = subprocess.run([exe, "run", str(tmp_path / "missing.py")], capture_output=True, text=True)
     assert r.returncode == 1 and "missing.py" in r.stderr
+
+
+def test_selections_saved_in_the_store_and_in_files(pair, tmp_path):
+    import shutil
+
+    store = str(tmp_path / "saved.mps")
+    shutil.copytree(pair, store)
+    mesh = mp.open(store, memory="2M")
+    lasso = mesh.select_faces_inside(mp.Sphere(mp.Vec3(-0.03, 0.1, 0.0), 0.05))
+    rim = mesh.select_boundary_vertices()
+    mesh.save_selection(lasso, "lasso 1")
+    mesh.save_selection(rim, "rim")
+    assert sorted(mesh.saved_selections()) == ["lasso 1", "rim"]
+    mesh.commit()
+    again = mp.open(store)
+    back = again.load_selection("lasso 1")
+    assert isinstance(back, mp.FaceSelection) and back.n_selected() == lasso.n_selected()
+    assert keys(back) == keys(lasso)
+    assert again.load_selection("rim").n_selected() == rim.n_selected()
+    with pytest.raises(OSError):
+        again.load_selection("nope")
+    # a damaged file is named
+    entry = [s for s in __import__("json").load(open(os.path.join(store, "manifest.json")))["selections"]
+             if s["name"] == "rim"][0]
+    path = os.path.join(store, entry["file"])
+    data = bytearray(open(path, "rb").read())
+    data[-1] ^= 0xFF
+    open(path, "wb").write(bytes(data))
+    with pytest.raises(mp.FormatError, match="selection 'rim'"):
+        mp.open(store).load_selection("rim")
+    # files, for in-memory meshes; a selection of another mesh is refused
+    mem = mp.load(BUNNY)
+    f = str(tmp_path / "rim.sel")
+    mem.select_boundary_vertices().save(f)
+    assert mem.load_selection(f) == mem.select_boundary_vertices()
+    other = mp.Mesh()
+    other.add_vertex(mp.Vec3(0, 0, 0))
+    with pytest.raises(ValueError, match="another mesh"):
+        other.load_selection(f)
+    open(f, "wb").write(b"junk")
+    with pytest.raises(mp.FormatError, match="rim.sel"):
+        mem.load_selection(f)
+    # saved selections survive garbage collection of old generations; removal is staged
+    assert again.remove_selection("lasso 1") and not again.remove_selection("lasso 1")
+    again.commit()
+    assert mp.open(store).saved_selections() == ["rim"]
