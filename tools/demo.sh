@@ -24,6 +24,10 @@ rm -rf "$OUT/scan.mps"
 "$MESHPIPE" info "$OUT/scan.mps" --memory 64M --stats
 "$MESHPIPE" verify "$OUT/scan.mps"
 echo
+echo "== meshpipe run: a Python pipeline on the store (selections, components, delete, commit)"
+"$MESHPIPE" run --memory 256M "$(dirname "$0")/demo_pipeline.py" "$OUT/scan.mps"
+"$MESHPIPE" verify "$OUT/scan.mps"
+echo
 echo "== meshpipe export: the store back to PLY, seam copies welded"
 "$MESHPIPE" export "$OUT/scan.mps" "$OUT/scan_from_store.ply" --memory 64M
 "$MESHPIPE" info "$OUT/scan_from_store.ply"
