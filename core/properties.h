@@ -176,6 +176,20 @@ class PropertyContainer {
                             property_type_name(a->type()));
     return a ? std::static_pointer_cast<PropertyArray<T>>(a) : add<T>(name, def);
   }
+  /// Add an array of the same name, type and default value as `like`, sized to this
+  /// container, and return it (an array of that name already here is returned as is if it has
+  /// the same type). @throws InvalidArgument if the name exists with another type
+  std::shared_ptr<BasePropertyArray> add_like(const BasePropertyArray& like) {
+    if (auto a = find(like.name())) {
+      if (a->type_info() != like.type_info())
+        throw InvalidArgument("property '" + like.name() + "' exists with another type");
+      return a;
+    }
+    auto a = like.empty_clone();
+    a->resize(size_);
+    arrays_.push_back(a);
+    return a;
+  }
   std::shared_ptr<BasePropertyArray> find(const std::string& name) const {
     for (auto& a : arrays_)
       if (a->name() == name) return a;

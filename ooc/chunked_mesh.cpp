@@ -161,6 +161,80 @@ void ChunkedMesh::connectivity_changed() {
   impl_->by_global.clear();
 }
 
+void ChunkedMesh::regroup(
+    const std::vector<uint32_t>& first,
+    const std::function<Chunk(const std::vector<const Chunk*>&, uint32_t)>& merge,
+    std::vector<PartitionNode> partition, const ProgressFn& progress) {
+  const uint32_t L = static_cast<uint32_t>(n_chunks());
+  if (first.size() < 2 || first.front() != 0 || first.back() != L ||
+      !std::is_sorted(first.begin(), first.end()))
+    throw InvalidArgument("regroup: groups must cover the chunks in order");
+  const uint32_t G = static_cast<uint32_t>(first.size() - 1);
+  for (uint32_t g = 0; g < G; ++g)
+    if (first[g + 1] <= first[g]) throw InvalidArgument("regroup: an empty group");
+  auto build = [&](uint32_t g, const std::function<Chunk(uint32_t)>& get) {
+    std::vector<Chunk> held;
+    held.reserve(first[g + 1] - first[g]);
+    for (uint32_t c = first[g]; c < first[g + 1]; ++c) held.push_back(get(c));
+    std::vector<const Chunk*> ptrs;
+    for (auto& c : held) ptrs.push_back(&c);
+    Chunk out = merge(ptrs, g);
+    if (out.id != g) throw InvalidArgument("regroup: merge must give the new chunk id");
+    return out;
+  };
+  if (!impl_->store) {
+    std::vector<std::unique_ptr<Chunk>> next(G);
+    tbb::parallel_for(uint32_t(0), G, [&](uint32_t g) {
+      next[g] = std::make_unique<Chunk>(build(g, [&](uint32_t c) { return *impl_->memory[c]; }));
+    });
+    impl_->memory = std::move(next);
+    connectivity_changed();
+    if (progress) progress(1.0);
+    return;
+  }
+  // Store: write back what is dirty, then build waves of groups from the chunk files (reads
+  // of wave w only touch old chunks >= its first group id, which earlier waves never
+  // overwrote: new chunk g replaces old chunk g and old chunks of group g have ids >= g).
+  impl_->cache->flush();
+  const uint64_t budget = impl_->cache->budget();
+  Store& st = *impl_->store;
+  std::vector<uint64_t> raw(L);
+  for (uint32_t c = 0; c < L; ++c)
+    raw[c] = std::max<uint64_t>(1, st.manifest().chunks[c].raw_bytes);
+  impl_->cache.reset();  // nothing may be cached from the old layout
+  const int hw = std::max(1u, std::thread::hardware_concurrency());
+  for (uint32_t a = 0; a < G;) {
+    // a wave: as many groups as fit half the budget (decoded chunks take ~2x raw, the merged
+    // one as much again), at least one
+    uint32_t b = a;
+    uint64_t bytes = 0;
+    while (b < G) {
+      uint64_t gb = 0;
+      for (uint32_t c = first[b]; c < first[b + 1]; ++c) gb += 4 * raw[c];
+      if (b > a && bytes + gb > budget / 2) break;
+      bytes += gb;
+      ++b;
+    }
+    std::vector<Chunk> wave(b - a);
+    tbb::task_arena arena(hw);
+    arena.execute([&] {
+      tbb::parallel_for(a, b, [&](uint32_t g) {
+        wave[g - a] = build(g, [&](uint32_t c) { return st.read_chunk(c); });
+      });
+    });
+    tbb::parallel_for(a, b, [&](uint32_t g) { st.write_chunk(wave[g - a]); });
+    a = b;
+    // not cancellable: a half-regrouped staged generation could not be used
+    if (progress) progress(double(a) / G);
+  }
+  Manifest& m = st.staged();
+  m.chunks.resize(G);
+  m.partition = std::move(partition);
+  m.selections.clear();
+  impl_->cache = std::make_unique<ChunkCache>(st, budget);
+  connectivity_changed();
+}
+
 namespace {
 Store& store_of(const std::unique_ptr<Store>& s, const char* what) {
   if (!s)

@@ -101,6 +101,19 @@ class ChunkedMesh {
   /// demand anyway).
   void connectivity_changed();
   /// Set the exact counts after an operation that computed them (a store's manifest too).
+  /// Replace the chunks by merged groups of consecutive chunks: group g holds chunks
+  /// [first[g], first[g+1]) and becomes chunk g, built by `merge` from its members (read-only;
+  /// the new chunk must have id g and its vertices' global ids). Groups are built in parallel
+  /// in waves that fit the budget; a store writes them into its staged generation (commit()
+  /// publishes) and pages through a fresh cache afterwards. Saved selections no longer fit
+  /// and are dropped. Progress is reported, not cancellable. The new chunks' seam tables are
+  /// what `merge` gave: rebuild them (match_seams) and set_counts() afterwards.
+  /// @param first      G+1 ascending offsets, first[0] == 0, first[G] == n_chunks()
+  /// @param partition  the partition tree of the new chunks (stores; may be empty)
+  void regroup(const std::vector<uint32_t>& first,
+               const std::function<Chunk(const std::vector<const Chunk*>&, uint32_t)>& merge,
+               std::vector<PartitionNode> partition, const ProgressFn& progress = {});
+
   // ---------------------------------------------------------------- saved selections (stores)
   /// Save `sel` in the store under `name` (replacing one of that name); commit() publishes it.
   /// @throws InvalidArgument for an in-memory mesh or an empty name

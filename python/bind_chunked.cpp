@@ -27,6 +27,7 @@
 #include "ops/mesh_info.h"
 #include "ops/select.h"
 #include "ops/select_convert.h"
+#include "ops/simplify.h"
 
 namespace meshpipe::python {
 
@@ -1005,6 +1006,98 @@ void bind_chunked_class(py::module_& m) {
   bind_chunked_properties(m, c);
 }
 
+py::dict simplify_result(const SimplifyResult& r) {
+  py::dict d;
+  d["faces_before"] = r.faces_before;
+  d["faces_after"] = r.faces_after;
+  d["vertices_before"] = r.vertices_before;
+  d["vertices_after"] = r.vertices_after;
+  d["collapses"] = r.collapses;
+  d["max_error"] = r.max_error;
+  d["seconds"] = r.seconds;
+  py::list passes;
+  for (auto& p : r.passes) {
+    py::dict x;
+    x["chunks"] = p.chunks;
+    x["faces_before"] = p.faces_before;
+    x["faces_after"] = p.faces_after;
+    x["error_limit"] = p.error_limit;
+    x["seconds"] = p.seconds;
+    passes.append(x);
+  }
+  d["passes"] = passes;
+  return d;
+}
+
+void bind_simplification(py::module_& m) {
+  struct MeshSimplification {};
+  py::class_<MeshSimplification> c(
+      m, "MeshSimplification",
+      "Quadric-error edge collapse simplification (Garland-Heckbert) with the quality guards\n"
+      "of the paper's Listing 9; on a ChunkedMesh chunk by chunk in parallel, seams locked,\n"
+      "the error budget shared by all chunks.");
+  c.def_static(
+      "simplify",
+      [](py::object mesh, py::object selection, uint64_t n_vertices, double aspect_ratio,
+         double edge_length, unsigned max_valence, double normal_deviation, double hausdorff_error,
+         uint64_t n_faces, double ratio, double max_error, bool lock_boundary) {
+        SimplifyOptions o;
+        o.n_vertices = n_vertices;
+        o.aspect_ratio = aspect_ratio;
+        o.edge_length = edge_length;
+        o.max_valence = max_valence;
+        o.normal_deviation = normal_deviation;
+        o.hausdorff_error = hausdorff_error;
+        o.n_faces = n_faces;
+        o.ratio = ratio;
+        o.max_error = max_error;
+        o.lock_boundary = lock_boundary;
+        const PySelection* sel = nullptr;
+        if (!selection.is_none()) {
+          sel = &selection.cast<const PySelection&>();
+          if (sel->sel.kind() != ElementKind::Vertex)
+            throw py::value_error(
+                "simplify: the selection must be a VertexSelection (the "
+                "vertices that may move or go)");
+        }
+        PyProgress progress("simplify", is_chunked(mesh));
+        o.progress = progress.fn();
+        SimplifyResult r;
+        if (is_chunked(mesh)) {
+          auto cm = mesh.cast<PyChunked&>().mesh;
+          py::gil_scoped_release release;
+          r = simplify(*cm, sel ? &sel->sel : nullptr, o);
+        } else {
+          HalfedgeMesh& hm = mesh.cast<HalfedgeMesh&>();
+          std::vector<uint8_t> mask;
+          if (sel) {
+            if (sel->sel.bits().n_chunks() != 1 ||
+                sel->sel.bits().chunk_size(0) != hm.vertices_size())
+              throw py::value_error(
+                  "simplify: the selection is of another mesh, or was made "
+                  "before the mesh changed");
+            mask = sel->sel.bits().to_mask(0);
+          }
+          py::gil_scoped_release release;
+          r = simplify(hm, sel ? &mask : nullptr, o);
+        }
+        return simplify_result(r);
+      },
+      py::arg("mesh"), py::arg("selection") = py::none(), py::arg("n_vertices") = 0,
+      py::arg("aspect_ratio") = 0.0, py::arg("edge_length") = 0.0, py::arg("max_valence") = 0,
+      py::arg("normal_deviation") = 0.0, py::arg("hausdorff_error") = 0.0, py::arg("n_faces") = 0,
+      py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
+      "simplify(mesh, selection=None, n_vertices=0, aspect_ratio=0, edge_length=0,\n"
+      "         max_valence=0, normal_deviation=0, hausdorff_error=0, n_faces=0, ratio=0,\n"
+      "         max_error=0, lock_boundary=False)\n"
+      "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
+      "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
+      "ratio (default half the faces); max_error stops earlier. Guards (0 = off): aspect ratio\n"
+      "(1 = equilateral), longest new edge, vertex valence, normal deviation in degrees,\n"
+      "Hausdorff distance to the original vertices. Returns faces/vertices before and after,\n"
+      "the largest collapse error, time and per-pass figures.");
+}
+
 }  // namespace
 
 void bind_chunked(py::module_& m, MeshClass& mesh) {
@@ -1056,6 +1149,7 @@ void bind_chunked(py::module_& m, MeshClass& mesh) {
       "Returns the counts. Ctrl-C cancels and removes the unfinished store.");
   bind_selection(m);
   bind_chunked_class(m);
+  bind_simplification(m);
   add_selection_api(mesh);
   mesh.def(
       "commit", [](HalfedgeMesh&) {},

@@ -1,0 +1,563 @@
+// Simplification drivers. The collapse engine (ops/simplify_qem.cpp) follows Garland and
+// Heckbert, "Surface Simplification Using Quadric Error Metrics", SIGGRAPH 1997. The
+// out-of-core scheme follows the chunk-and-lock approach of P. Cignoni, C. Rocchini, C.
+// Montani, R. Scopigno, "External Memory Management and Simplification of Huge Meshes", IEEE
+// TVCG 9(4) 2003, and Nexus/Nanite: chunks are simplified independently with their seams
+// locked, then neighbouring chunks are merged (up the kd-tree of the partition) so that the
+// former seams become interior and are simplified in the next pass.
+#include "ops/simplify.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <functional>
+#include <mutex>
+#include <numeric>
+#include <unordered_map>
+
+#include "ooc/chunked_mesh.h"
+#include "ooc/seam_match.h"
+#include "ops/simplify_qem.h"
+
+namespace meshpipe {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
+
+void check_options(const SimplifyOptions& o) {
+  if (o.ratio < 0 || o.ratio > 1)
+    throw InvalidArgument("simplify: ratio must be in (0, 1], got " + std::to_string(o.ratio));
+  for (double x :
+       {o.max_error, o.aspect_ratio, o.edge_length, o.normal_deviation, o.hausdorff_error})
+    if (!(x >= 0) || !std::isfinite(x))
+      throw InvalidArgument("simplify: limits must be finite and >= 0 (0 = off)");
+}
+
+/// Target faces for `faces` faces and `vertices` vertices.
+uint64_t target_faces(const SimplifyOptions& o, uint64_t faces, uint64_t vertices) {
+  if (o.n_faces) return std::min(o.n_faces, faces);
+  if (o.n_vertices)
+    return vertices ? uint64_t(double(faces) * std::min(1.0, double(o.n_vertices) / vertices))
+                    : faces;
+  if (o.ratio > 0) return uint64_t(std::llround(double(faces) * o.ratio));
+  return faces / 2;
+}
+
+qem::Limits limits_of(const SimplifyOptions& o) {
+  qem::Limits L;
+  L.max_error = o.max_error;
+  L.aspect_ratio = o.aspect_ratio;
+  L.edge_length = o.edge_length;
+  L.normal_deviation_deg = o.normal_deviation;
+  L.hausdorff = o.hausdorff_error;
+  L.max_valence = o.max_valence;
+  return L;
+}
+
+/// A chunk mesh as a triangle soup (polygons fanned), with each triangle's source face.
+struct Soup {
+  std::vector<Vec3> points;
+  std::vector<std::array<uint32_t, 3>> tris;
+  std::vector<uint32_t> source;  // face index of each triangle
+};
+
+Soup soup_of(const HalfedgeMesh& m) {
+  Soup s;
+  s.points = m.positions();
+  s.tris.reserve(m.n_faces());
+  s.source.reserve(m.n_faces());
+  std::vector<uint32_t> corner;
+  for (Face f : m.faces()) {
+    corner.clear();
+    for (Vertex v : m.vertices(f)) corner.push_back(v.idx());
+    for (size_t k = 1; k + 1 < corner.size(); ++k) {
+      s.tris.push_back({corner[0], corner[k], corner[k + 1]});
+      s.source.push_back(f.idx());
+    }
+  }
+  return s;
+}
+
+/// Copy the user properties of `from` (kind container) to `to`, element map new -> old.
+void copy_properties(const PropertyContainer& from, PropertyContainer& to,
+                     const std::vector<uint32_t>& old_of_new) {
+  for (const auto& a : from.arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0) continue;
+    auto b = to.add_like(*a);
+    for (size_t i = 0; i < old_of_new.size(); ++i) b->copy_from(*a, old_of_new[i], i);
+  }
+}
+
+/// Build the simplified mesh: surviving vertices (and those no triangle used) in their old
+/// order, surviving triangles; vertex and face properties carried.
+/// @param keep_fans  per old vertex, or empty: never split these (seam vertices)
+HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& out,
+                     const std::vector<uint8_t>& keep_fans, std::vector<uint32_t>* old_of_new_v,
+                     BuildReport* report) {
+  std::vector<uint8_t> used(old.vertices_size(), 0);
+  for (uint32_t t = 0; t < s.tris.size(); ++t)
+    if (out.face_alive[t])
+      for (uint32_t v : s.tris[t]) used[v] = 1;
+  std::vector<uint32_t> new_of_old(old.vertices_size(), ~0u), old_of_new;
+  for (Vertex v : old.vertices()) {
+    const bool isolated_before = old.is_isolated(v);
+    if (used[v.idx()] || isolated_before) {
+      new_of_old[v.idx()] = static_cast<uint32_t>(old_of_new.size());
+      old_of_new.push_back(v.idx());
+    }
+  }
+  HalfedgeMesh m(old.chunk_id());
+  m.reserve(old_of_new.size(), 3 * s.tris.size() / 2, s.tris.size());
+  for (uint32_t o : old_of_new) m.add_vertex(s.points[o]);
+  std::vector<uint64_t> offsets{0}, indices;
+  std::vector<uint32_t> tri_of_face;
+  for (uint32_t t = 0; t < s.tris.size(); ++t) {
+    if (!out.face_alive[t]) continue;
+    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
+    offsets.push_back(indices.size());
+    tri_of_face.push_back(t);
+  }
+  copy_properties(old.vertex_property_container(), m.vertex_property_container(), old_of_new);
+  std::vector<uint8_t> keep;
+  if (!keep_fans.empty()) {
+    keep.resize(old_of_new.size());
+    for (size_t i = 0; i < old_of_new.size(); ++i) keep[i] = keep_fans[old_of_new[i]];
+  }
+  std::vector<uint64_t> face_source;
+  BuildReport r = m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1,
+                                        &face_source, keep.empty() ? nullptr : &keep);
+  if (report) *report = r;
+  std::vector<uint32_t> old_face(face_source.size());
+  for (size_t i = 0; i < face_source.size(); ++i)
+    old_face[i] = s.source[tri_of_face[face_source[i]]];
+  copy_properties(old.face_property_container(), m.face_property_container(), old_face);
+  // vertices added by a split (rare after simplification) map to their source copy
+  if (old_of_new_v) {
+    *old_of_new_v = old_of_new;
+    if (m.vertices_size() > old_of_new.size()) old_of_new_v->resize(m.vertices_size(), ~0u);
+  }
+  return m;
+}
+
+}  // namespace
+
+SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
+                        const SimplifyOptions& opt) {
+  const auto t0 = Clock::now();
+  check_options(opt);
+  if (mesh.has_garbage()) mesh.garbage_collection();
+  if (movable && movable->size() != mesh.vertices_size())
+    throw InvalidArgument("simplify: the selection has " + std::to_string(movable->size()) +
+                          " entries for " + std::to_string(mesh.vertices_size()) + " vertices");
+  SimplifyResult res;
+  res.faces_before = mesh.n_faces();
+  res.vertices_before = mesh.n_vertices();
+  Soup s = soup_of(mesh);
+  std::vector<uint8_t> locked(mesh.vertices_size(), 0);
+  for (Vertex v : mesh.vertices()) {
+    if (movable && !(*movable)[v.idx()]) locked[v.idx()] = 1;
+    if (opt.lock_boundary && mesh.is_boundary(v)) locked[v.idx()] = 1;
+  }
+  qem::Limits L = limits_of(opt);
+  L.target_faces = target_faces(opt, s.tris.size(), mesh.n_vertices());
+  if (opt.progress && !opt.progress(0.0)) throw Cancelled();
+  bool cancelled = false;
+  const uint64_t start_faces = s.tris.size();
+  uint64_t polls = 0;
+  qem::Output out = qem::simplify(s.points, s.tris, locked, L, false, [&] {
+    if (!opt.progress) return false;
+    (void)++polls;
+    cancelled =
+        !opt.progress(0.9 * std::min(1.0, double(polls * 4096) /
+                                              std::max<double>(1, start_faces - L.target_faces)));
+    return cancelled;
+  });
+  if (cancelled) throw Cancelled();
+  BuildReport br;
+  mesh = rebuild(mesh, s, out, {}, nullptr, &br);
+  res.faces_after = mesh.n_faces();
+  res.vertices_after = mesh.n_vertices();
+  res.collapses = out.collapses;
+  res.max_error = out.max_error;
+  res.seconds = since(t0);
+  SimplifyPass p;
+  p.chunks = 1;
+  p.faces_before = res.faces_before;
+  p.faces_after = res.faces_after;
+  p.error_limit = opt.max_error;
+  p.seconds = res.seconds;
+  res.passes.push_back(p);
+  if (opt.progress) opt.progress(1.0);
+  return res;
+}
+
+// ------------------------------------------------------------------ chunked
+
+namespace {
+
+/// A temporary vertex property marking the vertices the user's selection does not let move,
+/// so that the lock survives regrouping (removed at the end).
+constexpr const char* kLockProperty = "meshpipe:simplify_locked";
+
+/// Per chunk: locked vertices (seam copies, not movable, locked boundary) and seam flags.
+std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool lock_boundary,
+                                 std::vector<uint8_t>* seam_out) {
+  const HalfedgeMesh& m = ch.mesh;
+  std::vector<uint8_t> locked(m.vertices_size(), 0), seam(m.vertices_size(), 0);
+  const SeamTable& s = ch.seams;
+  for (size_t i = 0; i < s.n_seam_vertices(); ++i)
+    if (s.copy_offsets[i + 1] > s.copy_offsets[i])
+      seam[s.vertex_local[i]] = locked[s.vertex_local[i]] = 1;
+  if (movable) {
+    const std::vector<uint8_t> mk = movable->bits().to_mask(ch.id);
+    for (Vertex v : m.vertices())
+      if (!mk[v.idx()]) locked[v.idx()] = 1;
+  }
+  // user locks carried through regrouping passes as a temporary property
+  if (auto p = m.get_vertex_property<int>(kLockProperty))
+    for (Vertex v : m.vertices())
+      if (p[v]) locked[v.idx()] = 1;
+  if (lock_boundary)
+    for (Vertex v : m.vertices())
+      if (m.is_boundary(v)) locked[v.idx()] = 1;  // seam vertices are locked anyway
+  if (seam_out) *seam_out = std::move(seam);
+  return locked;
+}
+
+/// Simplify one chunk in place to `target` faces / `max_error`; returns the engine output
+/// (for its curve when `record`) and, if `apply`, replaces the chunk's mesh.
+qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
+                           uint64_t target, double max_error, bool record, bool apply) {
+  std::vector<uint8_t> seam;
+  std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
+  Soup s = soup_of(ch.mesh);
+  qem::Limits L = limits_of(opt);
+  L.target_faces = target;
+  L.max_error = max_error;
+  qem::Output out = qem::simplify(s.points, s.tris, locked, L, record);
+  if (apply) {
+    std::vector<uint32_t> old_of_new;
+    HalfedgeMesh m = rebuild(ch.mesh, s, out, seam, &old_of_new, nullptr);
+    std::vector<uint64_t> ids(m.vertices_size());
+    for (size_t i = 0; i < ids.size(); ++i)
+      ids[i] = old_of_new[i] != ~0u ? ch.global_ids[old_of_new[i]]
+                                    : local_global_id(ch.id, static_cast<uint32_t>(i));
+    ch.mesh = std::move(m);
+    ch.global_ids = std::move(ids);
+  }
+  return out;
+}
+
+/// After chunks changed: rematch the seam tables and recount.
+void rematch(ChunkedMesh& mesh) {
+  const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
+  std::vector<SeamRecords> records(L);
+  // Seam vertices are locked, so the vertices that may be shared are those with seam ids:
+  // every global id seen in two chunks before. Collect from the chunks' current tables' ids.
+  std::vector<std::vector<uint64_t>> seam_ids(L);
+  mesh.for_each_chunk([&](const Chunk& ch) {
+    std::vector<uint64_t>& v = seam_ids[ch.id];
+    v = ch.seams.vertex_global;
+    std::sort(v.begin(), v.end());
+  });
+  mesh.for_each_chunk([&](const Chunk& ch) {
+    const auto& ids = seam_ids[ch.id];
+    records[ch.id] = collect_seam_records(ch, [&](uint32_t l) {
+      return std::binary_search(ids.begin(), ids.end(), ch.global_ids[l]);
+    });
+  });
+  SeamMatchStats st;
+  std::vector<SeamTable> seams = match_seams(records, &st);
+  std::atomic<uint64_t> nv{0}, nf{0}, ne{0}, nb{0};
+  mesh.for_each_chunk([&](const Chunk& ro) {
+    auto pin = mesh.pin(ro.id);
+    Chunk& ch = pin.mutable_chunk();
+    ch.seams = std::move(seams[ro.id]);
+    const HalfedgeMesh& m = ch.mesh;
+    uint64_t v = 0, e = 0, b = 0;
+    for (Vertex x : m.vertices()) v += ch.owns(x);
+    for (Edge x : m.edges()) {
+      const uint32_t h0 = x.idx() << 1;
+      int64_t bb = ch.seams.find_border(h0);
+      if (bb < 0) bb = ch.seams.find_border(h0 | 1u);
+      if (bb >= 0) {
+        e += ch.seams.twin_chunk[bb] > ch.id;
+      } else {
+        ++e;
+        b += m.is_boundary(x);
+      }
+    }
+    nv += v, ne += e, nb += b, nf += m.n_faces();
+  });
+  mesh.connectivity_changed();
+  mesh.set_counts(nv, nf, ne, nb, st.seam_vertices);
+}
+
+/// Merge chunks [lo, hi) into chunk `id`: vertices united by global id, faces and vertex/face
+/// properties carried; vertices with copies outside the group get a provisional seam entry
+/// (no copies listed) so that rematch() knows they may be shared.
+Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo, uint32_t hi) {
+  Chunk out(id);
+  HalfedgeMesh& m = out.mesh;
+  std::unordered_map<uint64_t, uint32_t> index;
+  std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local)
+  std::vector<uint8_t> outside;
+  size_t nv = 0, nf = 0;
+  for (const Chunk* c : ms) nv += c->mesh.n_vertices(), nf += c->mesh.n_faces();
+  index.reserve(nv);
+  std::vector<std::vector<uint32_t>> local_new(ms.size());
+  for (uint32_t k = 0; k < ms.size(); ++k) {
+    const Chunk& c = *ms[k];
+    local_new[k].assign(c.mesh.vertices_size(), ~0u);
+    for (Vertex v : c.mesh.vertices()) {
+      const uint64_t g = c.global_ids[v.idx()];
+      auto [it, fresh] = index.emplace(g, static_cast<uint32_t>(vsrc.size()));
+      if (fresh) {
+        vsrc.emplace_back(k, v.idx());
+        outside.push_back(0);
+        m.add_vertex(c.mesh.position(v));
+        out.global_ids.push_back(g);
+      }
+      local_new[k][v.idx()] = it->second;
+    }
+    const SeamTable& s = c.seams;
+    for (size_t i = 0; i < s.n_seam_vertices(); ++i)
+      for (uint32_t q = s.copy_offsets[i]; q < s.copy_offsets[i + 1]; ++q)
+        if (s.copy_chunks[q] < lo || s.copy_chunks[q] >= hi)
+          outside[local_new[k][s.vertex_local[i]]] = 1;
+  }
+  // vertex properties, from the copy each vertex was first seen in
+  for (const auto& a : ms[0]->mesh.vertex_property_container().arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0) continue;
+    auto dst = m.vertex_property_container().add_like(*a);
+    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
+    for (uint32_t k = 0; k < ms.size(); ++k)
+      src[k] = ms[k]->mesh.vertex_property_container().find(a->name());
+    for (uint32_t i = 0; i < vsrc.size(); ++i)
+      if (src[vsrc[i].first]) dst->copy_from(*src[vsrc[i].first], vsrc[i].second, i);
+  }
+  std::vector<uint64_t> offsets{0}, indices;
+  std::vector<std::pair<uint32_t, uint32_t>> fsrc;
+  offsets.reserve(nf + 1);
+  for (uint32_t k = 0; k < ms.size(); ++k)
+    for (Face f : ms[k]->mesh.faces()) {
+      for (Vertex v : ms[k]->mesh.vertices(f)) indices.push_back(local_new[k][v.idx()]);
+      offsets.push_back(indices.size());
+      fsrc.emplace_back(k, f.idx());
+    }
+  std::vector<uint64_t> face_source;
+  m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source, &outside);
+  for (const auto& a : ms[0]->mesh.face_property_container().arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0) continue;
+    auto dst = m.face_property_container().add_like(*a);
+    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
+    for (uint32_t k = 0; k < ms.size(); ++k)
+      src[k] = ms[k]->mesh.face_property_container().find(a->name());
+    for (uint32_t i = 0; i < face_source.size(); ++i) {
+      const auto& [k, f] = fsrc[face_source[i]];
+      if (src[k]) dst->copy_from(*src[k], f, i);
+    }
+  }
+  for (uint32_t i = static_cast<uint32_t>(out.global_ids.size()); i < m.vertices_size(); ++i)
+    out.global_ids.push_back(local_global_id(id, i));  // split copies (rare)
+  for (uint32_t i = 0; i < outside.size(); ++i)
+    if (outside[i]) {
+      out.seams.vertex_local.push_back(i);
+      out.seams.vertex_global.push_back(out.global_ids[i]);
+      out.seams.vertex_owner.push_back(id);
+      out.seams.copy_offsets.push_back(0);
+    }
+  return out;
+}
+
+/// Groups for the next pass: merge sibling leaves of the partition tree (a node whose children
+/// are both leaves becomes a leaf); without a tree, consecutive pairs. Returns the offsets and
+/// the new tree.
+std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32_t n,
+                                  std::vector<PartitionNode>* next_tree) {
+  std::vector<uint32_t> first{0};
+  next_tree->clear();
+  bool ok = !tree.empty();
+  std::vector<std::pair<uint32_t, uint32_t>> leaves;  // chunk range of each new leaf, DFS order
+  if (ok) {
+    // copy the tree, collapsing every node whose two children are leaves
+    std::function<int32_t(int32_t)> walk = [&](int32_t id) -> int32_t {
+      const PartitionNode& nd = tree[id];
+      const int32_t me = static_cast<int32_t>(next_tree->size());
+      next_tree->push_back(nd);
+      if (nd.chunk >= 0) {
+        (*next_tree)[me].chunk = static_cast<int32_t>(leaves.size());
+        leaves.push_back({uint32_t(nd.chunk), uint32_t(nd.chunk) + 1});
+        return me;
+      }
+      const PartitionNode &l = tree[nd.left], &r = tree[nd.right];
+      if (l.chunk >= 0 && r.chunk >= 0 && r.chunk == l.chunk + 1) {
+        PartitionNode leaf;
+        leaf.chunk = static_cast<int32_t>(leaves.size());
+        (*next_tree)[me] = leaf;
+        leaves.push_back({uint32_t(l.chunk), uint32_t(r.chunk) + 1});
+        return me;
+      }
+      const int32_t a = walk(nd.left);
+      const int32_t b = walk(nd.right);
+      (*next_tree)[me].left = a;
+      (*next_tree)[me].right = b;
+      return me;
+    };
+    walk(0);
+    for (size_t i = 0; i < leaves.size(); ++i)
+      if (leaves[i].first != (i ? leaves[i - 1].second : 0)) ok = false;
+    if (ok && !leaves.empty() && leaves.back().second != n) ok = false;
+  }
+  if (!ok) {
+    next_tree->clear();
+    for (uint32_t c = 2; c < n; c += 2) first.push_back(c);
+    first.push_back(n);
+    return first;
+  }
+  for (auto& l : leaves) first.push_back(l.second);
+  return first;
+}
+
+/// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
+SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
+                        uint64_t goal, SimplifyResult& res, const ProgressFn& progress) {
+  const auto pt = Clock::now();
+  SimplifyPass pass;
+  const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
+  pass.chunks = L;
+  pass.faces_before = mesh.n_faces();
+  std::vector<qem::Curve> curves(L);
+  std::vector<uint64_t> before(L);
+  const double frac = pass.faces_before ? double(goal) / double(pass.faces_before) : 1.0;
+  ProgressFn p1, p2;
+  if (progress) {
+    p1 = [&](double f) { return progress(0.5 * f); };
+    p2 = [&](double f) { return progress(0.5 + 0.5 * f); };
+  }
+  mesh.for_each_chunk(
+      [&](const Chunk& ro) {
+        Chunk copy = ro;  // the curve run must not change the chunk
+        before[ro.id] = ro.mesh.n_faces();
+        const uint64_t floor = uint64_t(double(before[ro.id]) * frac / 8);
+        curves[ro.id] = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false).curve;
+      },
+      p1);
+  // The global error budget: the smallest error at which the chunks together keep no more
+  // than the goal (binary search over every recorded error).
+  std::vector<double> errs;
+  for (auto& c : curves) errs.insert(errs.end(), c.error.begin(), c.error.end());
+  std::sort(errs.begin(), errs.end());
+  errs.erase(std::unique(errs.begin(), errs.end()), errs.end());
+  auto total_at = [&](double e) {
+    uint64_t t = 0;
+    for (uint32_t c = 0; c < L; ++c) t += curves[c].faces_at(e, before[c]);
+    return t;
+  };
+  // What this pass can reach at all (seams locked) bounds what it should aim for: the faces
+  // the locks keep stay for the next pass, the rest is cut by the same ratio as the whole
+  // (so that an early pass does not spend the error budget of the final one).
+  const double F = double(pass.faces_before);
+  const double min_reachable = double(total_at(errs.empty() ? 0.0 : errs.back()));
+  const double aim =
+      F > 0 ? std::max(double(goal), double(goal) + min_reachable * (1.0 - double(goal) / F)) : 0.0;
+  double eps = errs.empty() ? 0.0 : errs.back();
+  size_t lo = 0, hi = errs.size();
+  while (lo < hi) {
+    const size_t mid = (lo + hi) / 2;
+    if (double(total_at(errs[mid])) <= aim)
+      hi = mid;
+    else
+      lo = mid + 1;
+  }
+  if (lo < errs.size()) eps = errs[lo];
+  std::atomic<uint64_t> collapses{0};
+  std::mutex mu;
+  mesh.for_each_chunk_mut(
+      [&](Chunk& ch) {
+        const uint64_t keep = std::max<uint64_t>(curves[ch.id].faces_at(eps, before[ch.id]),
+                                                 uint64_t(double(before[ch.id]) * frac / 8));
+        qem::Output o = simplify_chunk(ch, movable, opt, keep, opt.max_error, false, true);
+        collapses += o.collapses;
+        std::lock_guard<std::mutex> l(mu);
+        res.max_error = std::max(res.max_error, o.max_error);
+      },
+      p2);
+  rematch(mesh);
+  res.collapses += collapses;
+  pass.faces_after = mesh.n_faces();
+  pass.error_limit = eps;
+  pass.seconds = since(pt);
+  return pass;
+}
+
+}  // namespace
+
+SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt) {
+  const auto t0 = Clock::now();
+  check_options(opt);
+  auto ix = mesh.seam_index();
+  if (movable) {
+    if (movable->kind() != ElementKind::Vertex)
+      throw InvalidArgument("simplify: the selection must be a VertexSelection");
+    if (movable->bits().chunk_sizes() != ix->layout(ElementKind::Vertex))
+      throw InvalidArgument(
+          "simplify: the selection was made for another mesh or before it "
+          "changed");
+  }
+  SimplifyResult res;
+  res.faces_before = mesh.n_faces();
+  res.vertices_before = mesh.n_vertices();
+  const uint64_t goal = target_faces(opt, res.faces_before, res.vertices_before);
+  if (opt.progress && !opt.progress(0.0)) throw Cancelled();
+  // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
+  // goal is met within 1% or one chunk is left (or a pass gains nothing).
+  const Selection* sel = nullptr;
+  if (movable) {
+    mesh.for_each_chunk_mut([&](Chunk& ch) {
+      const std::vector<uint8_t> mk = movable->bits().to_mask(ch.id);
+      auto p = ch.mesh.vertex_property<int>(kLockProperty, 0);
+      for (Vertex v : ch.mesh.vertices()) p[v] = mk[v.idx()] ? 0 : 1;
+    });
+  }
+  for (int pass = 0; pass < 64; ++pass) {
+    ProgressFn p;
+    if (opt.progress) {
+      const double base = 1.0 - std::pow(0.5, pass), span = std::pow(0.5, pass + 1);
+      p = [&, base, span](double f) { return opt.progress(base + span * f); };
+    }
+    if (pass > 0) {
+      std::vector<PartitionNode> tree;
+      const Manifest* man = mesh.manifest();
+      std::vector<uint32_t> first = plan_groups(man ? man->partition : std::vector<PartitionNode>{},
+                                                static_cast<uint32_t>(mesh.n_chunks()), &tree);
+      mesh.regroup(
+          first,
+          [&](const std::vector<const Chunk*>& ms, uint32_t g) {
+            return merge_group(ms, g, first[g], first[g + 1]);
+          },
+          tree);
+      rematch(mesh);
+    }
+    SimplifyPass ps = chunk_pass(mesh, sel, opt, goal, res, p);
+    res.passes.push_back(ps);
+    const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);
+    if (met || mesh.n_chunks() <= 1 || (pass > 0 && ps.faces_after >= ps.faces_before)) break;
+  }
+  if (movable)
+    mesh.for_each_chunk_mut([&](Chunk& ch) { ch.mesh.remove_vertex_property(kLockProperty); });
+  res.faces_after = mesh.n_faces();
+  res.vertices_after = mesh.n_vertices();
+  res.seconds = since(t0);
+  if (opt.progress) opt.progress(1.0);
+  return res;
+}
+
+}  // namespace meshpipe

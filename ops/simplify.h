@@ -1,0 +1,80 @@
+// Mesh simplification by quadric-error edge collapse, on an in-memory mesh or on a chunked mesh
+// of any size (chunks in parallel, seams locked within a pass, neighbouring chunks regrouped
+// in later passes so that former seams are simplified too).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/halfedge_mesh.h"
+#include "core/mesh_stream.h"
+#include "core/selection.h"
+
+namespace meshpipe {
+
+class ChunkedMesh;
+
+/// Options of simplify(). The target is the first of n_faces, n_vertices, ratio that is set;
+/// with none set, half the faces. Every guard is off at 0 (the paper's defaults).
+struct SimplifyOptions {
+  uint64_t n_faces = 0;         ///< target number of faces
+  uint64_t n_vertices = 0;      ///< target number of vertices (the paper's parameter)
+  double ratio = 0;             ///< target faces as a fraction of the input's, in (0, 1]
+  double max_error = 0;         ///< stop before a collapse whose error (a distance, see result)
+                                ///< exceeds this; 0 = no limit
+  double aspect_ratio = 0;      ///< reject collapses creating a triangle of aspect ratio above
+                                ///< this (1 = equilateral) that is worse than before
+  double edge_length = 0;       ///< reject collapses creating an edge longer than this
+  unsigned max_valence = 0;     ///< reject collapses leaving a vertex of higher valence
+  double normal_deviation = 0;  ///< degrees: reject collapses turning a face's normal by more
+                                ///< than this from every normal it stands for (flips are
+                                ///< always rejected)
+  double hausdorff_error = 0;   ///< reject collapses that leave an original vertex farther
+                                ///< than this from the surface
+  bool lock_boundary = false;   ///< true mesh boundary vertices neither move nor go
+  /// Fraction done; false cancels (throws Cancelled, the mesh unchanged).
+  ProgressFn progress;
+};
+
+/// Figures of one pass over a chunked mesh (pass 1: every chunk with its seams locked; later
+/// passes: regrouped chunks).
+struct SimplifyPass {
+  uint64_t chunks = 0;  ///< groups simplified in this pass
+  uint64_t faces_before = 0, faces_after = 0;
+  double error_limit = 0;  ///< the global error budget used by this pass
+  double seconds = 0;
+};
+
+/// What simplify() did.
+struct SimplifyResult {
+  uint64_t faces_before = 0, faces_after = 0;
+  uint64_t vertices_before = 0, vertices_after = 0;
+  uint64_t collapses = 0;
+  /// Largest error of a collapse done: the root mean square distance from the new vertex to
+  /// the planes of the original faces it stands for (area weighted; boundary planes
+  /// included). A `compare` of the two meshes measures the true surface distance.
+  double max_error = 0;
+  double seconds = 0;
+  std::vector<SimplifyPass> passes;
+};
+
+/// Simplify an in-memory mesh in place (triangles; polygons are fanned into triangles first).
+/// Vertex and face properties of the surviving elements are kept (a moved vertex keeps its
+/// own values); halfedge and edge properties are dropped.
+/// @param movable  if not null, one flag per vertex (vertices_size()): only flagged vertices
+///                 may be moved or removed (the paper's `selection`); null = all may
+/// @throws InvalidArgument on bad options or a movable mask of the wrong size
+SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
+                        const SimplifyOptions& options = {});
+
+/// Simplify a chunked mesh (a store or an in-memory mesh) in place: every chunk in parallel
+/// with its seam vertices locked, the error budget shared by all chunks (a flat region gives
+/// up more faces than a detailed one), then passes over groups of neighbouring chunks merged
+/// into one, which simplify the former seams, until the target is met (within 1%) or a single
+/// chunk is left. A store keeps the result in its dirty chunks until commit().
+/// @param movable  a VertexSelection of the mesh, or null: only its vertices may move or go
+SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable,
+                        const SimplifyOptions& options = {});
+
+}  // namespace meshpipe

@@ -1,0 +1,48 @@
+// Internal: the quadric-error edge collapse engine behind simplify(), on a plain triangle soup
+// with lock flags, so that the in-memory and the chunked drivers share it. Not public API.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "core/types.h"
+
+namespace meshpipe::qem {
+
+/// Guards and limits of one run (see SimplifyOptions for their meaning).
+struct Limits {
+  uint64_t target_faces = 0;  ///< stop at or below this many faces
+  double max_error = 0;       ///< 0 = none
+  double aspect_ratio = 0, edge_length = 0, normal_deviation_deg = 0, hausdorff = 0;
+  unsigned max_valence = 0;
+};
+
+/// The error curve of a run: after each collapse, the largest error so far and the faces left.
+/// Sampled at most every `curve_step` collapses (and at the end).
+struct Curve {
+  std::vector<double> error;
+  std::vector<uint64_t> faces;
+  /// Faces left if the run had stopped before the first collapse of error > e.
+  uint64_t faces_at(double e, uint64_t faces_before) const;
+};
+
+struct Output {
+  std::vector<uint8_t> vertex_alive;  ///< per input vertex
+  std::vector<uint8_t> face_alive;    ///< per input triangle
+  uint64_t faces = 0, collapses = 0;
+  double max_error = 0;
+  Curve curve;
+};
+
+/// Simplify in place: `points` are moved, triangles rewired (a removed vertex's triangles
+/// point to the vertex it collapsed into). Triangles must be consistently oriented; edges with
+/// more than two triangles are treated as locked.
+/// @param locked     per vertex: 1 = neither moves nor goes
+/// @param cancelled  polled now and then; true stops the run early (the caller discards it)
+Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+                const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
+                const std::function<bool()>& cancelled = {});
+
+}  // namespace meshpipe::qem
