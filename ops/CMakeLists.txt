@@ -7,3 +7,6 @@ if(NOT OPS_SOURCES)
 endif()
 add_library(meshpipe_ops STATIC ${OPS_SOURCES})
 target_link_libraries(meshpipe_ops PUBLIC meshpipe_ooc)
+# Embree (closest-point queries of `compare`) stays private to ops/compare.cpp.
+find_package(embree 3 REQUIRED)
+target_link_libraries(meshpipe_ops PRIVATE embree)

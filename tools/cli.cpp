@@ -16,12 +16,15 @@
 #include "core/error.h"
 #include "core/memory.h"
 #include "ooc/chunk_cache.h"
+#include "ooc/chunked_mesh.h"
 #include "ooc/convert.h"
 #include "ooc/export.h"
 #include "ooc/importer.h"
 #include "ooc/mesh_io.h"
 #include "ooc/store.h"
+#include "ops/compare.h"
 #include "ops/mesh_info.h"
+#include "ops/simplify.h"
 #include "tools/progress.h"
 #include "tools/synth.h"
 
@@ -52,6 +55,13 @@ const char* kUsage =
     "  run [--memory SIZE] SCRIPT.py [ARGS...]\n"
     "      run a Python pipeline script with the meshpipe module (sys.argv = SCRIPT ARGS);\n"
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
+    "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
+    "           [--lock-boundary] [--memory SIZE]\n"
+    "      quadric-error simplification; IN and OUT are both files or both stores (a store is\n"
+    "      simplified chunk by chunk within SIZE, seams locked and then regrouped)\n"
+    "  compare A B [--samples N] [--memory SIZE]\n"
+    "      Metro-style symmetric surface distance between two files or stores: max\n"
+    "      (Hausdorff), mean and RMS, absolute and as % of the bounding-box diagonal\n"
     "  synth OUT --faces N [--seed S] [--open] [--holes H] [--noise X]\n"
     "      write a scan-like mesh of about N faces (streaming: any size, little memory)\n"
     "  help | --help     this text\n"
@@ -293,6 +303,103 @@ int cmd_synth(int argc, char** argv) {
   return 0;
 }
 
+bool is_store_dir(const std::string& p) {
+  return fs::is_directory(p) && fs::exists(fs::path(p) / "manifest.json");
+}
+
+/// A mesh for compare: a store opened under `budget`, or a file loaded in memory.
+ChunkedMesh open_any(const std::string& p, uint64_t budget) {
+  if (is_store_dir(p)) return ChunkedMesh::open(p, budget);
+  return ChunkedMesh::load(p);
+}
+
+/// Copy a store's committed generation to a new directory: chunk files are immutable, so they
+/// are hard-linked when the file system allows it (copied otherwise).
+void clone_store(const std::string& from, const std::string& to) {
+  if (fs::exists(to)) throw InvalidArgument(to + ": exists already; choose a new store name");
+  Store src = Store::open(from);
+  fs::create_directories(fs::path(to) / "chunks");
+  auto link_or_copy = [&](const std::string& rel) {
+    std::error_code ec;
+    fs::create_hard_link(fs::path(from) / rel, fs::path(to) / rel, ec);
+    if (ec) fs::copy_file(fs::path(from) / rel, fs::path(to) / rel);
+  };
+  for (auto& c : src.manifest().chunks) link_or_copy(c.file);
+  for (auto& s : src.manifest().selections) link_or_copy(s.file);
+  fs::copy_file(fs::path(from) / "manifest.json", fs::path(to) / "manifest.json");
+}
+
+int cmd_simplify(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "memory"},
+                 {"lock-boundary", "stats"});
+  if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
+  const std::string &in = a.positional[0], &out = a.positional[1];
+  SimplifyOptions o;
+  auto num = [&](const char* k) { return std::stod(a.options[k]); };
+  if (a.options.count("ratio")) o.ratio = num("ratio");
+  if (a.options.count("faces")) o.n_faces = static_cast<uint64_t>(num("faces"));
+  if (a.options.count("vertices")) o.n_vertices = static_cast<uint64_t>(num("vertices"));
+  if (a.options.count("max-error")) o.max_error = num("max-error");
+  if (!o.ratio && !o.n_faces && !o.n_vertices && !o.max_error)
+    throw UsageError("simplify needs a target: --ratio, --faces, --vertices or --max-error");
+  if (o.max_error && !o.ratio && !o.n_faces && !o.n_vertices) o.n_faces = 1;
+  o.lock_boundary = a.options.count("lock-boundary") > 0;
+  o.progress = terminal_progress("simplifying");
+  SimplifyResult r;
+  if (is_store_dir(in)) {
+    clone_store(in, out);
+    try {
+      ChunkedMesh m = ChunkedMesh::open(out, memory_option(a));
+      r = simplify(m, nullptr, o);
+      m.commit();
+    } catch (...) {
+      std::error_code ec;
+      fs::remove_all(out, ec);
+      throw;
+    }
+  } else {
+    if (is_store_dir(out) || fs::path(out).extension() == ".mps")
+      throw UsageError(
+          "simplify: IN and OUT must both be files or both stores (import or "
+          "export first)");
+    LoadResult l = load_mesh(in);
+    r = simplify(l.mesh, nullptr, o);
+    removing_on_failure(out, [&] {
+      save_mesh(l.mesh, out);
+      return 0;
+    });
+  }
+  std::printf(
+      "%s -> %s: %llu -> %llu faces, %llu -> %llu vertices, %llu collapses, max collapse "
+      "error %.6g, %.2f s, peak memory %.1f MiB\n",
+      in.c_str(), out.c_str(), (unsigned long long)r.faces_before,
+      (unsigned long long)r.faces_after, (unsigned long long)r.vertices_before,
+      (unsigned long long)r.vertices_after, (unsigned long long)r.collapses, r.max_error, r.seconds,
+      peak_rss_bytes() / 1048576.0);
+  for (size_t i = 0; i < r.passes.size(); ++i)
+    std::printf(
+        "  pass %zu: %llu chunks, %llu -> %llu faces, error budget %.6g, %.2f s\n", i + 1,
+        (unsigned long long)r.passes[i].chunks, (unsigned long long)r.passes[i].faces_before,
+        (unsigned long long)r.passes[i].faces_after, r.passes[i].error_limit, r.passes[i].seconds);
+  return 0;
+}
+
+int cmd_compare(int argc, char** argv) {
+  Args a = parse(argc, argv, 2, {"samples", "memory", "seed"}, {});
+  if (a.positional.size() != 2) throw UsageError("compare takes A and B");
+  CompareOptions o;
+  if (a.options.count("samples")) o.samples = std::stoull(a.options["samples"]);
+  if (a.options.count("seed")) o.seed = std::stoull(a.options["seed"]);
+  const uint64_t budget = memory_option(a);
+  o.memory_budget = budget;
+  o.progress = terminal_progress("comparing");
+  ChunkedMesh A = open_any(a.positional[0], budget), B = open_any(a.positional[1], budget);
+  CompareResult r = compare_meshes(A, B, o);
+  std::printf("A = %s, B = %s\n%s", a.positional[0].c_str(), a.positional[1].c_str(),
+              to_text(r).c_str());
+  return 0;
+}
+
 /// meshpipe run [--memory SIZE] SCRIPT [ARGS...]: exec the Python interpreter the module was
 /// built for, with the build tree's module first on the path when it is there.
 int cmd_run(int argc, char** argv) {
@@ -353,6 +460,8 @@ int run_cli(int argc, char** argv) {
     if (cmd == "export") return cmd_export(argc, argv);
     if (cmd == "verify") return cmd_verify(argc, argv);
     if (cmd == "run") return cmd_run(argc, argv);
+    if (cmd == "simplify") return cmd_simplify(argc, argv);
+    if (cmd == "compare") return cmd_compare(argc, argv);
     throw UsageError("unknown command '" + cmd + "'");
   } catch (const UsageError& e) {
     std::fprintf(stderr, "meshpipe: %s\n\n%s", e.what(), kUsage);

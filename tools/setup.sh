@@ -13,6 +13,8 @@ PACKAGES=(
   pkg-config          # finds LZ4
   libeigen3-dev       # Vec2/Vec3/Vec4 and linear algebra (core)
   libtbb-dev          # parallel loops and sorts (core, ooc, ops)
+  libembree-dev       # closest-point queries of `meshpipe compare` (ops)
+  libmeshoptimizer-dev  # the simplification benchmark compares against meshoptimizer (bench)
   liblz4-dev          # compression of store pages (ooc)
   libxxhash-dev       # checksums of store pages (ooc)
   nlohmann-json3-dev  # the store manifest (ooc)

@@ -1,0 +1,349 @@
+// Surface distance by dense sampling, as Metro does: P. Cignoni, C. Rocchini, R. Scopigno,
+// "Metro: Measuring Error on Simplified Surfaces", Computer Graphics Forum 17(2), 1998.
+// Closest points come from Embree point queries (rtcPointQuery with a point-triangle distance
+// callback) over one BVH per chunk of the other surface, visited nearest chunk first.
+#include "ops/compare.h"
+
+#include <embree3/rtcore.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <sstream>
+
+#include "core/error.h"
+#include "ooc/chunked_mesh.h"
+
+namespace meshpipe {
+
+namespace {
+
+double dist2_point_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  // Ericson, Real-Time Collision Detection, 5.1.5
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
+  if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
+  const Vec3 bp = p - b;
+  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
+  if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (ap - (d1 / (d1 - d3)) * ab).squaredNorm();
+  const Vec3 cp = p - c;
+  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
+  if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (ap - (d2 / (d2 - d6)) * ac).squaredNorm();
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
+    return (bp - ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)).squaredNorm();
+  const double den = 1.0 / (va + vb + vc);
+  const double v = vb * den, w = vc * den;
+  return (ap - ab * v - ac * w).squaredNorm();
+}
+
+/// One chunk of the target surface as an Embree scene, with double positions for exact
+/// distances (Embree's float BVH only prunes).
+struct ChunkBvh {
+  RTCScene scene = nullptr;
+  std::vector<Vec3> points;  // relative to the origin
+  std::vector<std::array<uint32_t, 3>> tris;
+  size_t bytes = 0;
+  ~ChunkBvh() {
+    if (scene) rtcReleaseScene(scene);
+  }
+};
+
+struct QueryState {
+  const ChunkBvh* bvh;
+  Vec3 p;
+  double best2;
+};
+
+bool query_fn(RTCPointQueryFunctionArguments* args) {
+  auto* q = static_cast<QueryState*>(args->userPtr);
+  const auto& t = q->bvh->tris[args->primID];
+  const double d2 =
+      dist2_point_triangle(q->p, q->bvh->points[t[0]], q->bvh->points[t[1]], q->bvh->points[t[2]]);
+  if (d2 < q->best2) {
+    q->best2 = d2;
+    args->query->radius = static_cast<float>(std::sqrt(d2)) * 1.0001f + 1e-30f;
+    return true;
+  }
+  return false;
+}
+
+double bbox_dist(const BBox& b, const Vec3& p) {
+  const Vec3 d = (b.min - p).cwiseMax(p - b.max).cwiseMax(Vec3::Zero());
+  return d.norm();
+}
+
+/// The BVHs of the target's chunks, built on demand and kept under a byte budget (LRU).
+class Target {
+ public:
+  Target(const ChunkedMesh& m, RTCDevice dev, const Vec3& origin, uint64_t budget)
+      : m_(m), dev_(dev), origin_(origin), budget_(budget) {
+    const uint32_t L = static_cast<uint32_t>(m.n_chunks());
+    bounds_.resize(L);
+    m.for_each_chunk([&](const Chunk& ch) {
+      BBox b;
+      for (Vertex v : ch.mesh.vertices())
+        if (!ch.mesh.is_isolated(v)) b.add(ch.mesh.position(v));
+      bounds_[ch.id] = b;
+    });
+  }
+  const std::vector<BBox>& bounds() const { return bounds_; }
+  void set_origin(const Vec3& o) { origin_ = o; }
+  const Vec3& origin() const { return origin_; }
+
+  std::shared_ptr<const ChunkBvh> get(uint32_t c) {
+    {
+      std::lock_guard<std::mutex> l(mu_);
+      auto it = cache_.find(c);
+      if (it != cache_.end()) {
+        lru_.remove(c);
+        lru_.push_front(c);
+        return it->second;
+      }
+    }
+    auto bvh = std::make_shared<ChunkBvh>();
+    {
+      auto pin = m_.pin(c);
+      const HalfedgeMesh& hm = pin->mesh;
+      bvh->points.resize(hm.vertices_size());
+      for (Vertex v : hm.vertices()) bvh->points[v.idx()] = hm.position(v) - origin_;
+      std::vector<uint32_t> corner;
+      for (Face f : hm.faces()) {
+        corner.clear();
+        for (Vertex v : hm.vertices(f)) corner.push_back(v.idx());
+        for (size_t k = 1; k + 1 < corner.size(); ++k)
+          bvh->tris.push_back({corner[0], corner[k], corner[k + 1]});
+      }
+    }
+    bvh->scene = rtcNewScene(dev_);
+    RTCGeometry g = rtcNewGeometry(dev_, RTC_GEOMETRY_TYPE_TRIANGLE);
+    float* vb = static_cast<float*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), bvh->points.size()));
+    for (size_t i = 0; i < bvh->points.size(); ++i)
+      for (int k = 0; k < 3; ++k) vb[3 * i + k] = static_cast<float>(bvh->points[i][k]);
+    unsigned* ib = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+        g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), bvh->tris.size()));
+    for (size_t i = 0; i < bvh->tris.size(); ++i)
+      for (int k = 0; k < 3; ++k) ib[3 * i + k] = bvh->tris[i][k];
+    rtcCommitGeometry(g);
+    rtcAttachGeometry(bvh->scene, g);
+    rtcReleaseGeometry(g);
+    rtcCommitScene(bvh->scene);
+    bvh->bytes = bvh->points.size() * 36 + bvh->tris.size() * 80;
+    std::lock_guard<std::mutex> l(mu_);
+    auto [it, fresh] = cache_.emplace(c, bvh);
+    if (!fresh) return it->second;
+    lru_.push_front(c);
+    bytes_ += bvh->bytes;
+    while (bytes_ > budget_ && lru_.size() > 1) {
+      const uint32_t old = lru_.back();
+      lru_.pop_back();
+      bytes_ -= cache_[old]->bytes;
+      cache_.erase(old);  // in use elsewhere: freed when that user lets go
+    }
+    return bvh;
+  }
+
+  /// Distance from p (absolute coordinates) to the surface.
+  double distance(const Vec3& p_abs) {
+    const Vec3 p = p_abs - origin_;
+    // chunks by distance of their bounds
+    order_.clear();
+    for (uint32_t c = 0; c < bounds_.size(); ++c)
+      if (!bounds_[c].empty()) order_.emplace_back(bbox_dist(bounds_[c], p_abs), c);
+    std::sort(order_.begin(), order_.end());
+    QueryState q{nullptr, p, std::numeric_limits<double>::infinity()};
+    for (auto& [d, c] : order_) {
+      if (d * d >= q.best2) break;
+      auto bvh = get(c);
+      if (bvh->tris.empty()) continue;
+      q.bvh = bvh.get();
+      RTCPointQuery pq;
+      pq.x = float(p.x()), pq.y = float(p.y()), pq.z = float(p.z());
+      pq.time = 0;
+      pq.radius = std::isfinite(q.best2) ? float(std::sqrt(q.best2)) * 1.0001f + 1e-30f
+                                         : std::numeric_limits<float>::infinity();
+      RTCPointQueryContext ctx;
+      rtcInitPointQueryContext(&ctx);
+      rtcPointQuery(bvh->scene, &pq, &ctx, query_fn, &q);
+    }
+    return std::sqrt(q.best2);
+  }
+
+ private:
+  const ChunkedMesh& m_;
+  RTCDevice dev_;
+  Vec3 origin_;
+  uint64_t budget_;
+  std::vector<BBox> bounds_;
+  std::mutex mu_;
+  std::map<uint32_t, std::shared_ptr<const ChunkBvh>> cache_;
+  std::list<uint32_t> lru_;
+  uint64_t bytes_ = 0;
+  static thread_local std::vector<std::pair<double, uint32_t>> order_;
+};
+thread_local std::vector<std::pair<double, uint32_t>> Target::order_;
+
+struct Accum {
+  std::atomic<uint64_t> n{0};
+  double max = 0, sum = 0, sum2 = 0;
+  std::mutex mu;
+  void add(uint64_t k, double mx, double s, double s2) {
+    n += k;
+    std::lock_guard<std::mutex> l(mu);
+    max = std::max(max, mx);
+    sum += s;
+    sum2 += s2;
+  }
+  DistanceStats stats() const {
+    DistanceStats d;
+    d.samples = n;
+    d.max = max;
+    d.mean = n ? sum / n : 0;
+    d.rms = n ? std::sqrt(sum2 / n) : 0;
+    return d;
+  }
+};
+
+double total_area(const ChunkedMesh& m, std::atomic<uint64_t>& faces) {
+  std::mutex mu;
+  double a = 0;
+  m.for_each_chunk([&](const Chunk& ch) {
+    double s = 0;
+    for (Face f : ch.mesh.faces()) {
+      Vec3 p0;
+      bool first = true;
+      Vec3 prev;
+      int k = 0;
+      for (Vertex v : ch.mesh.vertices(f)) {
+        const Vec3& p = ch.mesh.position(v);
+        if (first)
+          p0 = p, first = false;
+        else if (k >= 2)
+          s += 0.5 * (prev - p0).cross(p - p0).norm();
+        prev = p;
+        ++k;
+      }
+    }
+    faces += ch.mesh.n_faces();
+    std::lock_guard<std::mutex> l(mu);
+    a += s;
+  });
+  return a;
+}
+
+/// Sample `src` (vertices + `density` samples per unit area) and measure against `dst`.
+void one_way(const ChunkedMesh& src, Target& dst, double density, uint64_t seed, Accum& acc,
+             const ProgressFn& progress) {
+  src.for_each_chunk(
+      [&](const Chunk& ch) {
+        const HalfedgeMesh& m = ch.mesh;
+        std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + ch.id);
+        std::uniform_real_distribution<double> U(0.0, 1.0);
+        uint64_t n = 0;
+        double mx = 0, s = 0, s2 = 0;
+        auto measure = [&](const Vec3& p) {
+          const double d = dst.distance(p);
+          ++n;
+          mx = std::max(mx, d);
+          s += d;
+          s2 += d * d;
+        };
+        for (Vertex v : m.vertices())
+          if (!m.is_isolated(v) && ch.owns(v)) measure(m.position(v));
+        double carry = U(rng);
+        std::vector<Vec3> c;
+        for (Face f : m.faces()) {
+          c.clear();
+          for (Vertex v : m.vertices(f)) c.push_back(m.position(v));
+          for (size_t k = 1; k + 1 < c.size(); ++k) {
+            const double area = 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).norm();
+            carry += area * density;
+            while (carry >= 1.0) {
+              carry -= 1.0;
+              double r1 = U(rng), r2 = U(rng);
+              if (r1 + r2 > 1) r1 = 1 - r1, r2 = 1 - r2;
+              measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
+            }
+          }
+        }
+        acc.add(n, mx, s, s2);
+      },
+      progress);
+}
+
+}  // namespace
+
+CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
+                             const CompareOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::atomic<uint64_t> fa{0}, fb{0};
+  const double area_a = total_area(a, fa), area_b = total_area(b, fb);
+  if (fa == 0 || fb == 0) throw InvalidArgument("compare: both meshes need faces");
+  RTCDevice dev = rtcNewDevice("threads=1");  // TBB runs the queries in parallel
+  if (!dev) throw InvalidArgument("compare: Embree could not start");
+  struct DevGuard {
+    RTCDevice d;
+    ~DevGuard() { rtcReleaseDevice(d); }
+  } guard{dev};
+  const uint64_t budget = opt.memory_budget ? opt.memory_budget : (uint64_t(1) << 30);
+  // origin: centre of both meshes' bounds (computed by the targets)
+  CompareResult r;
+  Target ta(a, dev, Vec3::Zero(), budget / 2), tb(b, dev, Vec3::Zero(), budget / 2);
+  BBox all;
+  for (auto& x : ta.bounds()) all.add(x);
+  for (auto& x : tb.bounds()) all.add(x);
+  const Vec3 origin = all.empty() ? Vec3::Zero() : Vec3(0.5 * (all.min + all.max));
+  r.diagonal = all.diagonal();
+  ta.set_origin(origin);
+  tb.set_origin(origin);
+  const uint64_t n_samples =
+      opt.samples ? opt.samples : std::min<uint64_t>(20000000, 10 * std::max<uint64_t>(fa, fb));
+  Accum ab, ba;
+  ProgressFn p1, p2;
+  if (opt.progress) {
+    p1 = [&](double f) { return opt.progress(0.5 * f); };
+    p2 = [&](double f) { return opt.progress(0.5 + 0.5 * f); };
+  }
+  one_way(a, tb, area_a > 0 ? double(n_samples) / area_a : 0.0, opt.seed, ab, p1);
+  one_way(b, ta, area_b > 0 ? double(n_samples) / area_b : 0.0, opt.seed + 1, ba, p2);
+  r.a_to_b = ab.stats();
+  r.b_to_a = ba.stats();
+  r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
+  r.symmetric.max = std::max(r.a_to_b.max, r.b_to_a.max);
+  const double n = double(r.symmetric.samples);
+  r.symmetric.mean = n ? (ab.sum + ba.sum) / n : 0;
+  r.symmetric.rms = n ? std::sqrt((ab.sum2 + ba.sum2) / n) : 0;
+  r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return r;
+}
+
+std::string to_text(const CompareResult& r) {
+  std::ostringstream o;
+  o.precision(6);
+  auto row = [&](const char* name, const DistanceStats& d) {
+    const double D = r.diagonal > 0 ? r.diagonal : 1;
+    o << name << ": " << d.samples << " samples  max " << d.max << " (" << 100 * d.max / D
+      << "%)  mean " << d.mean << " (" << 100 * d.mean / D << "%)  rms " << d.rms << " ("
+      << 100 * d.rms / D << "%)\n";
+  };
+  o << "bounding box diagonal " << r.diagonal << " (percentages are of it)\n";
+  row("A -> B", r.a_to_b);
+  row("B -> A", r.b_to_a);
+  row("symmetric (Hausdorff)", r.symmetric);
+  o << "time " << r.seconds << " s\n";
+  return o.str();
+}
+
+}  // namespace meshpipe

@@ -1,0 +1,54 @@
+// Metro-style surface comparison: dense sampling of each surface against the other, giving
+// the symmetric (Hausdorff) maximum, mean and RMS distance, absolute and as a fraction of the
+// bounding-box diagonal. Works chunk by chunk on stores.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "core/mesh_stream.h"
+
+namespace meshpipe {
+
+class ChunkedMesh;
+
+/// Options of compare_meshes().
+struct CompareOptions {
+  /// Area-uniform samples taken on each surface (every vertex is a sample too);
+  /// 0 = 10 per face of the larger mesh, at most 20 million.
+  uint64_t samples = 0;
+  /// Seed of the sampling (the same seed gives the same samples).
+  uint64_t seed = 1;
+  /// Bytes for the distance-query structures (BVHs) of the other surface's chunks;
+  /// 0 = 1 GiB.
+  uint64_t memory_budget = 0;
+  /// Fraction done; false cancels (throws Cancelled).
+  ProgressFn progress;
+};
+
+/// Distances from the samples of one surface to the other.
+struct DistanceStats {
+  uint64_t samples = 0;
+  double max = 0, mean = 0, rms = 0;
+};
+
+/// What compare_meshes() measured.
+struct CompareResult {
+  DistanceStats a_to_b, b_to_a;
+  DistanceStats symmetric;  ///< max of both maxima, mean and RMS over all samples
+  double diagonal = 0;      ///< of the bounding box of both meshes (the relative unit)
+  double seconds = 0;
+};
+
+/// Compare two meshes (files loaded in memory or stores, any mix). Distances are exact
+/// point-to-triangle distances found with Embree point queries (coordinates are taken
+/// relative to the centre of the meshes' bounding box, so georeferenced scans keep their
+/// precision in the float BVH).
+/// @throws InvalidArgument if a mesh has no faces
+CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
+                             const CompareOptions& options = {});
+
+/// Metro-like text report of a comparison.
+std::string to_text(const CompareResult& r);
+
+}  // namespace meshpipe
