@@ -13,7 +13,10 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <functional>
+#include <map>
 #include <mutex>
 #include <numeric>
 #include <unordered_map>
@@ -213,8 +216,7 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
   std::vector<uint8_t> locked(m.vertices_size(), 0), seam(m.vertices_size(), 0);
   const SeamTable& s = ch.seams;
   for (size_t i = 0; i < s.n_seam_vertices(); ++i)
-    if (s.copy_offsets[i + 1] > s.copy_offsets[i])
-      seam[s.vertex_local[i]] = locked[s.vertex_local[i]] = 1;
+    if (s.copy_offsets[i + 1] > s.copy_offsets[i]) seam[s.vertex_local[i]] = 1;
   if (movable) {
     const std::vector<uint8_t> mk = movable->bits().to_mask(ch.id);
     for (Vertex v : m.vertices())
@@ -226,7 +228,9 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
       if (p[v]) locked[v.idx()] = 1;
   if (lock_boundary)
     for (Vertex v : m.vertices())
-      if (m.is_boundary(v)) locked[v.idx()] = 1;  // seam vertices are locked anyway
+      if (m.is_boundary(v)) locked[v.idx()] = 1;
+  for (size_t i = 0; i < seam.size(); ++i)
+    if (seam[i]) locked[i] = 2;  // locked, and on a seam (see qem::simplify)
   if (seam_out) *seam_out = std::move(seam);
   return locked;
 }
@@ -478,13 +482,26 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
       lo = mid + 1;
   }
   if (lo < errs.size()) eps = errs[lo];
+  // Each chunk stops where its curve reaches eps (the same error everywhere), never below its
+  // floor; when the pass can reach the goal, what the discrete curves leave below it is
+  // handed back to the chunks in proportion, so the goal is met closely.
+  std::vector<uint64_t> keep(L);
+  uint64_t sum_keep = 0;
+  for (uint32_t c = 0; c < L; ++c) {
+    keep[c] = std::max<uint64_t>(curves[c].faces_at(eps, before[c]),
+                                 uint64_t(double(before[c]) * frac / 8));
+    sum_keep += keep[c];
+  }
+  if (min_reachable <= double(goal) && sum_keep < goal && sum_keep > 0) {
+    const double scale = double(goal) / double(sum_keep);
+    for (uint32_t c = 0; c < L; ++c)
+      keep[c] = std::min<uint64_t>(before[c], uint64_t(std::llround(keep[c] * scale)));
+  }
   std::atomic<uint64_t> collapses{0};
   std::mutex mu;
   mesh.for_each_chunk_mut(
       [&](Chunk& ch) {
-        const uint64_t keep = std::max<uint64_t>(curves[ch.id].faces_at(eps, before[ch.id]),
-                                                 uint64_t(double(before[ch.id]) * frac / 8));
-        qem::Output o = simplify_chunk(ch, movable, opt, keep, opt.max_error, false, true);
+        qem::Output o = simplify_chunk(ch, movable, opt, keep[ch.id], opt.max_error, false, true);
         collapses += o.collapses;
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);

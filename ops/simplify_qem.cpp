@@ -115,6 +115,8 @@ class Engine {
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
     locked_ = locked;
     locked_.resize(nv_, 0);
+    seam_.assign(nv_, 0);
+    for (size_t i = 0; i < nv_; ++i) seam_[i] = locked_[i] == 2;
     tri_alive_.assign(nt_, 1);
     vert_alive_.assign(nv_, 0);
     stamp_.assign(nv_, 0);
@@ -357,6 +359,12 @@ class Engine {
       for (uint32_t t : vtris_[w]) {
         if (!tri_alive_[t] || (side == 0 && has(t, v)) || (side == 1 && has(t, u))) continue;
         const auto& x = T_[t];
+        if (side == 0 && seam_[v]) {
+          // u's triangle becomes one of v and its two other corners: not three seam vertices
+          int s = 0;
+          for (uint32_t y : x) s += (y == u) ? 1 : seam_[y];
+          if (s == 3) return false;
+        }
         Vec3 q[3];
         for (int k = 0; k < 3; ++k) q[k] = (x[k] == w) ? p : P_[x[k]];
         const Vec3 n_old = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
@@ -483,7 +491,7 @@ class Engine {
   std::vector<std::array<uint32_t, 3>>& T_;
   const Limits L_;
   const size_t nv_, nt_;
-  std::vector<uint8_t> locked_, boundary_, tri_alive_, vert_alive_;
+  std::vector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
   std::vector<uint32_t> stamp_;
   std::vector<std::vector<uint32_t>> vtris_;
   std::vector<Quadric> Q_;

@@ -39,7 +39,9 @@ struct Output {
 /// Simplify in place: `points` are moved, triangles rewired (a removed vertex's triangles
 /// point to the vertex it collapsed into). Triangles must be consistently oriented; edges with
 /// more than two triangles are treated as locked.
-/// @param locked     per vertex: 1 = neither moves nor goes
+/// @param locked     per vertex: 1 = neither moves nor goes; 2 = the same, and the vertex is on
+///                   a chunk seam: no collapse may make a triangle of three seam vertices (the
+///                   neighbour chunk could make the same triangle facing the other way)
 /// @param cancelled  polled now and then; true stops the run early (the caller discards it)
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,

@@ -1,0 +1,264 @@
+// Simplification: exact small cases (a plane collapses to a few triangles of the same area),
+// locks kept bit for bit, boundary loops kept when locked, closed inputs stay closed, the
+// quality guards, and the chunked passes against the in-memory result on the bunny.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <random>
+#include <set>
+
+#include "core/mesh_builder.h"
+#include "ooc/chunked_mesh.h"
+#include "ooc/importer.h"
+#include "ooc/mesh_io.h"
+#include "ooc/ply_io.h"
+#include "ooc/store.h"
+#include "ops/compare.h"
+#include "ops/simplify.h"
+#include "tools/synth.h"
+
+namespace fs = std::filesystem;
+using namespace meshpipe;
+
+namespace {
+
+std::string tmp(const std::string& name) {
+  return (fs::temp_directory_path() / ("mp_simp_" + std::to_string(::getpid()) + "_" + name))
+      .string();
+}
+std::string bunny() {
+  return std::string(MESHPIPE_SHARED_DATA) + "/bunny.obj";
+}
+
+HalfedgeMesh grid(int n, double size = 1.0) {
+  HalfedgeMesh m;
+  std::vector<Vertex> v;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) v.push_back(m.add_vertex(Vec3(size * i / n, size * j / n, 0)));
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      Vertex a = v[j * (n + 1) + i], b = v[j * (n + 1) + i + 1], c = v[(j + 1) * (n + 1) + i],
+             d = v[(j + 1) * (n + 1) + i + 1];
+      m.add_triangle(a, b, d);
+      m.add_triangle(a, d, c);
+    }
+  return m;
+}
+
+double area(const HalfedgeMesh& m) {
+  double a = 0;
+  for (Face f : m.faces()) {
+    std::vector<Vec3> p;
+    for (Vertex v : m.vertices(f)) p.push_back(m.position(v));
+    a += 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).norm();
+  }
+  return a;
+}
+
+uint64_t boundary_edges(const HalfedgeMesh& m) {
+  uint64_t n = 0;
+  for (Edge e : m.edges()) n += m.is_boundary(e);
+  return n;
+}
+
+uint64_t boundary_loops(const HalfedgeMesh& m) {
+  std::vector<uint8_t> seen(m.halfedges_size(), 0);
+  uint64_t loops = 0;
+  for (Halfedge h : m.halfedges()) {
+    if (!m.is_boundary(h) || seen[h.idx()]) continue;
+    ++loops;
+    for (Halfedge x = h; !seen[x.idx()]; x = m.next_halfedge(x)) seen[x.idx()] = 1;
+  }
+  return loops;
+}
+
+std::set<std::array<double, 3>> positions(const HalfedgeMesh& m) {
+  std::set<std::array<double, 3>> s;
+  for (Vertex v : m.vertices()) {
+    const Vec3& p = m.position(v);
+    s.insert({p.x(), p.y(), p.z()});
+  }
+  return s;
+}
+
+}  // namespace
+
+TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
+  HalfedgeMesh m = grid(30);
+  SimplifyOptions o;
+  o.n_faces = 1;
+  o.max_error = 1e-9;  // as far as it goes without changing the shape
+  SimplifyResult r = simplify(m, nullptr, o);
+  EXPECT_EQ(r.faces_before, 1800u);
+  EXPECT_LE(m.n_faces(), 4u);
+  EXPECT_TRUE(m.check_topology().ok());
+  EXPECT_NEAR(area(m), 1.0, 1e-12);  // the square keeps its shape: corners and straight sides
+  for (Vertex v : m.vertices()) EXPECT_EQ(m.position(v).z(), 0.0);
+  EXPECT_EQ(boundary_loops(m), 1u);
+  EXPECT_LT(r.max_error, 1e-12);
+}
+
+TEST(Simplify, LockedVerticesKeepTheirPositionsBitForBit) {
+  HalfedgeMesh m = grid(40);
+  // a bump so that collapses have a cost and placements move
+  for (Vertex v : m.vertices()) {
+    Vec3 p = m.position(v);
+    p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
+    m.position(v) = p;
+  }
+  std::vector<uint8_t> movable(m.vertices_size());
+  std::mt19937 rng(3);
+  std::set<std::array<double, 3>> locked;
+  for (Vertex v : m.vertices()) {
+    movable[v.idx()] = rng() % 2;
+    if (!movable[v.idx()]) locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+  }
+  SimplifyOptions o;
+  o.ratio = 0.2;
+  SimplifyResult r = simplify(m, &movable, o);
+  EXPECT_GT(r.collapses, 100u);
+  auto after = positions(m);
+  for (auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
+  EXPECT_TRUE(m.check_topology().ok());
+}
+
+TEST(Simplify, LockedBoundaryKeepsEveryLoopAndVertex) {
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  HalfedgeMesh m = load_mesh(bunny()).mesh;
+  std::set<std::array<double, 3>> rim;
+  for (Vertex v : m.vertices())
+    if (m.is_boundary(v) && !m.is_isolated(v))
+      rim.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  o.lock_boundary = true;
+  simplify(m, nullptr, o);
+  EXPECT_EQ(boundary_edges(m), 223u);
+  EXPECT_EQ(boundary_loops(m), 5u);
+  auto after = positions(m);
+  for (auto& p : rim) ASSERT_TRUE(after.count(p));
+  EXPECT_NEAR(double(m.n_faces()), 6945.0, 70.0);
+  EXPECT_TRUE(m.check_topology().ok());
+}
+
+TEST(Simplify, GuardsAreRespected) {
+  HalfedgeMesh base = grid(40);
+  for (Vertex v : base.vertices()) {
+    Vec3 p = base.position(v);
+    p.z() = 0.2 * std::sin(7 * p.x()) * std::sin(4 * p.y());
+    base.position(v) = p;
+  }
+  {
+    HalfedgeMesh m = base;
+    SimplifyOptions o;
+    o.ratio = 0.05;
+    o.max_valence = 7;
+    simplify(m, nullptr, o);
+    for (Vertex v : m.vertices()) ASSERT_LE(m.valence(v), 7u);
+  }
+  {
+    HalfedgeMesh m = base;
+    SimplifyOptions o;
+    o.ratio = 0.05;
+    o.edge_length = 0.2;
+    simplify(m, nullptr, o);
+    for (Edge e : m.edges()) {
+      const Halfedge h = m.halfedge(e, 0);
+      ASSERT_LE((m.position(m.to_vertex(h)) - m.position(m.from_vertex(h))).norm(), 0.2 + 1e-12);
+    }
+  }
+  {
+    HalfedgeMesh m = base;
+    SimplifyOptions o;
+    o.ratio = 0.05;
+    o.hausdorff_error = 0.002;
+    simplify(m, nullptr, o);
+    // every original vertex within the limit of the result
+    ChunkedMesh a = ChunkedMesh::from_mesh(base), b = ChunkedMesh::from_mesh(m);
+    CompareOptions co;
+    co.samples = 1;  // the vertices (always sampled) are what the guard bounds
+    CompareResult r = compare_meshes(a, b, co);
+    EXPECT_LE(r.a_to_b.max, 0.002 * (1 + 1e-9));
+    EXPECT_GT(m.n_faces(), 3200u * 0.05);  // the guard stopped it early
+  }
+  {
+    HalfedgeMesh m = base, free = base;
+    SimplifyOptions o;
+    o.ratio = 0.02;
+    o.normal_deviation = 5;
+    simplify(m, nullptr, o);
+    SimplifyOptions f;
+    f.ratio = 0.02;
+    simplify(free, nullptr, f);
+    EXPECT_GT(m.n_faces(), free.n_faces());
+    EXPECT_TRUE(m.check_topology().ok());
+  }
+}
+
+TEST(Simplify, ClosedStaysClosedInMemoryAndInChunks) {
+  SynthOptions so;
+  so.faces = 40000;
+  so.holes = 0;
+  so.closed = true;
+  so.seed = 5;
+  const std::string ply = tmp("closed.ply");
+  {
+    PlyWriter w(ply);
+    synthesize_scan(w, so);
+  }
+  HalfedgeMesh m = load_mesh(ply).mesh;
+  ASSERT_EQ(boundary_edges(m), 0u);
+  SimplifyOptions o;
+  o.ratio = 0.05;
+  simplify(m, nullptr, o);
+  EXPECT_EQ(boundary_edges(m), 0u);
+  EXPECT_TRUE(m.check_topology().ok());
+  const std::string store = tmp("closed.mps");
+  fs::remove_all(store);
+  ImportOptions io;
+  io.chunk_faces = 1500;
+  io.memory_budget = 64 << 20;
+  import_mesh(ply, store, io);
+  {
+    ChunkedMesh cm = ChunkedMesh::open(store, 2 << 20);
+    ASSERT_GT(cm.n_chunks(), 16u);
+    SimplifyResult r = simplify(cm, nullptr, o);
+    EXPECT_GE(r.passes.size(), 2u);
+    EXPECT_EQ(cm.n_boundary_edges(), 0u);
+    EXPECT_NEAR(double(cm.n_faces()), 0.05 * r.faces_before, 0.01 * 0.05 * r.faces_before);
+    cm.for_each_chunk([](const Chunk& c) { ASSERT_TRUE(c.mesh.check_topology().ok()); });
+    cm.commit();
+  }
+  EXPECT_TRUE(verify_store(store).ok());
+  fs::remove_all(store);
+  fs::remove(ply);
+}
+
+TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  ChunkedMesh original = ChunkedMesh::load(bunny());
+  HalfedgeMesh mem = load_mesh(bunny()).mesh;
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  simplify(mem, nullptr, o);
+  const std::string store = tmp("bunny.mps");
+  fs::remove_all(store);
+  ImportOptions io;
+  io.chunk_faces = 600;
+  io.memory_budget = 64 << 20;
+  import_mesh(bunny(), store, io);
+  ChunkedMesh cm = ChunkedMesh::open(store, 3 << 19);
+  ASSERT_GT(cm.n_chunks(), 100u);
+  SimplifyResult r = simplify(cm, nullptr, o);
+  EXPECT_NEAR(double(cm.n_faces()), 6945.0, 69.5);
+  CompareOptions co;
+  co.samples = 300000;
+  ChunkedMesh inmem = ChunkedMesh::from_mesh(mem);
+  CompareResult em = compare_meshes(original, inmem, co);
+  CompareResult ec = compare_meshes(original, cm, co);
+  EXPECT_LT(ec.symmetric.max, 2.0 * em.symmetric.max) << to_text(ec) << to_text(em);
+  EXPECT_LT(ec.symmetric.mean, 1.5 * em.symmetric.mean) << to_text(ec) << to_text(em);
+  EXPECT_LT(em.symmetric.max, 0.003 * em.diagonal);  // 0.3% of the diagonal
+  fs::remove_all(store);
+}
