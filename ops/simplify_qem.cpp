@@ -6,6 +6,8 @@
 // as samples on the faces for the Hausdorff guard, aspect ratio, edge length and valence.
 #include "ops/simplify_qem.h"
 
+#include "core/huge_alloc.h"
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -113,7 +115,7 @@ class Engine {
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
          const std::vector<uint8_t>& locked, const Limits& L)
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
-    locked_ = locked;
+    locked_.assign(locked.begin(), locked.end());
     locked_.resize(nv_, 0);
     seam_.assign(nv_, 0);
     for (size_t i = 0; i < nv_; ++i) seam_[i] = locked_[i] == 2;
@@ -139,8 +141,16 @@ class Engine {
   }
 
   Output run(bool record, const std::function<bool()>& cancelled) {
-    for (uint32_t t = 0; t < nt_; ++t)
-      for (int k = 0; k < 3; ++k) push_edge(T_[t][k], T_[t][(k + 1) % 3]);
+    {  // every edge once, heapified in one go
+      HugeVector<Item> items;
+      items.reserve(edges_.size());
+      Cand c;
+      for (uint64_t k : edges_)
+        if (evaluate(uint32_t(k >> 32), uint32_t(k), c))
+          items.push_back(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
+      HugeVector<uint64_t>().swap(edges_);
+      heap_ = std::priority_queue<Item, HugeVector<Item>>(std::less<Item>(), std::move(items));
+    }
     Output out;
     uint64_t since_poll = 0, since_sample = 0;
     const uint64_t sample_every = std::max<uint64_t>(1, nt_ / 512);
@@ -149,10 +159,13 @@ class Engine {
         since_poll = 0;
         if (cancelled()) break;
       }
-      const Cand c = heap_.top();
+      const Item it = heap_.top();
       heap_.pop();
-      if (!vert_alive_[c.u] || !vert_alive_[c.v] || stamp_[c.u] != c.su || stamp_[c.v] != c.sv)
+      if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
+          stamp_[it.v] != it.sv)
         continue;
+      Cand c;
+      if (!evaluate(it.u, it.v, c)) continue;
       if (L_.max_error > 0 && c.error > L_.max_error) break;
       if (!collapse_ok(c.u, c.v, c.p)) continue;
       do_collapse(c.u, c.v, c.p);
@@ -169,18 +182,23 @@ class Engine {
       out.curve.faces.push_back(faces_);
     }
     out.faces = faces_;
-    out.vertex_alive = vert_alive_;
-    out.face_alive = tri_alive_;
+    out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
+    out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
     return out;
   }
 
  private:
+  /// The best collapse of an edge: u goes, v stays at p.
   struct Cand {
     double cost = 0, error = 0;
-    uint32_t u = 0, v = 0;  // u goes, v stays at p
-    uint32_t su = 0, sv = 0;
+    uint32_t u = 0, v = 0;
     Vec3 p;
-    bool operator<(const Cand& o) const { return cost > o.cost; }  // min-heap
+  };
+  /// A heap entry (small: the placement is computed again when it comes out on top).
+  struct Item {
+    double cost;
+    uint32_t u, v, su, sv;
+    bool operator<(const Item& o) const { return cost > o.cost; }  // min-heap
   };
 
   Vec3 normal(uint32_t t) const {
@@ -196,7 +214,7 @@ class Engine {
 
   /// Edge use counts: boundary (1) and non-manifold (>2) edges lock or constrain vertices.
   void classify_edges() {
-    std::vector<std::pair<uint64_t, uint32_t>> e;  // key, triangle*3+k
+    HugeVector<std::pair<uint64_t, uint32_t>> e;  // key, triangle*3+k
     e.reserve(3 * nt_);
     for (uint32_t t = 0; t < nt_; ++t)
       for (int k = 0; k < 3; ++k) e.emplace_back(key(T_[t][k], T_[t][(k + 1) % 3]), t * 3 + k);
@@ -206,6 +224,7 @@ class Engine {
       size_t j = i;
       while (j < e.size() && e[j].first == e[i].first) ++j;
       const uint32_t a = uint32_t(e[i].first >> 32), b = uint32_t(e[i].first);
+      edges_.push_back(e[i].first);
       if (j - i == 1) {
         boundary_[a] = boundary_[b] = 1;
         boundary_edges_.push_back(e[i]);
@@ -264,13 +283,19 @@ class Engine {
 
   /// Push the best collapse of edge (a, b), if one is allowed.
   void push_edge(uint32_t a, uint32_t b) {
-    if (a == b || !vert_alive_[a] || !vert_alive_[b]) return;
+    Cand best;
+    if (!evaluate(a, b, best)) return;
+    heap_.push(Item{best.cost, best.u, best.v, stamp_[best.u], stamp_[best.v]});
+  }
+
+  /// The best allowed collapse of edge (a, b); false if none is allowed.
+  bool evaluate(uint32_t a, uint32_t b, Cand& best) const {
+    if (a == b || !vert_alive_[a] || !vert_alive_[b]) return false;
     const bool la = locked_[a], lb = locked_[b];
-    if (la && lb) return;
+    if (la && lb) return false;
     const bool ba = boundary_[a], bb = boundary_[b];
     Quadric q = Q_[a];
     q += Q_[b];
-    Cand best;
     best.cost = std::numeric_limits<double>::infinity();
     auto consider = [&](uint32_t u, uint32_t v, const Vec3& p) {
       const double c = q.eval(p);
@@ -283,14 +308,14 @@ class Engine {
     };
     if (ba != bb) {  // boundary - interior: the interior one goes onto the boundary one
       const uint32_t keep = ba ? a : b, go = ba ? b : a;
-      if (locked_[go]) return;
+      if (locked_[go]) return false;
       consider(go, keep, P_[keep]);
     } else if (la || lb) {
       const uint32_t keep = la ? a : b, go = la ? b : a;
-      if (ba && !is_boundary_edge(a, b)) return;
+      if (ba && !is_boundary_edge(a, b)) return false;
       consider(go, keep, P_[keep]);
     } else {
-      if (ba && !is_boundary_edge(a, b)) return;
+      if (ba && !is_boundary_edge(a, b)) return false;
       Vec3 opt;
       if (q.optimum(opt)) {
         consider(a, b, opt);
@@ -300,11 +325,9 @@ class Engine {
         consider(a, b, 0.5 * (P_[a] + P_[b]));
       }
     }
-    if (!std::isfinite(best.cost)) return;
+    if (!std::isfinite(best.cost)) return false;
     best.error = error_of(q, best.p);
-    best.su = stamp_[best.u];
-    best.sv = stamp_[best.v];
-    heap_.push(best);
+    return true;
   }
 
   static double aspect(const Vec3& a, const Vec3& b, const Vec3& c) {
@@ -491,15 +514,16 @@ class Engine {
   std::vector<std::array<uint32_t, 3>>& T_;
   const Limits L_;
   const size_t nv_, nt_;
-  std::vector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
-  std::vector<uint32_t> stamp_;
+  HugeVector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
+  HugeVector<uint32_t> stamp_;
   std::vector<std::vector<uint32_t>> vtris_;
-  std::vector<Quadric> Q_;
+  HugeVector<Quadric> Q_;
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
   std::vector<Cone> cones_;
   double dev_rad_ = 0;  // the deviation limit in radians
   std::vector<std::vector<Vec3>> samples_;
-  std::priority_queue<Cand> heap_;
+  std::priority_queue<Item, HugeVector<Item>> heap_;
+  HugeVector<uint64_t> edges_;  // every edge once (key), until the heap is built
   uint64_t faces_ = 0;
   std::vector<uint32_t> nu_, nv_set_, nbr_;
   std::vector<std::pair<uint32_t, std::array<Vec3, 3>>> new_faces_;

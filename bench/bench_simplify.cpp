@@ -1,0 +1,141 @@
+// Simplification against meshoptimizer 0.18 (meshopt_simplify), on the same inputs in one run:
+// the bunny and synthetic scans, at 10% and 1% of the faces. Time, throughput, faces reached
+// and the Metro-style symmetric error (ops/compare) as a fraction of the bounding-box
+// diagonal. MeshPipe runs in memory (one core) and as a store of chunks (both cores, the way a
+// scan larger than RAM is simplified).
+//
+//   bench_simplify [SIZES...]      default: bunny 1M 4M 16M; WORK (default /tmp/meshpipe-bench)
+//                                  holds the synthetic inputs and stores between runs
+#include <meshoptimizer.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "ooc/chunked_mesh.h"
+#include "ooc/importer.h"
+#include "ooc/mesh_io.h"
+#include "ooc/ply_io.h"
+#include "ops/compare.h"
+#include "ops/simplify.h"
+#include "tools/synth.h"
+
+namespace fs = std::filesystem;
+using namespace meshpipe;
+
+namespace {
+
+double now() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+uint64_t parse_count(const std::string& s) {
+  const char u = s.back();
+  const double m = u == 'M' ? 1e6 : u == 'k' || u == 'K' ? 1e3 : u == 'G' ? 1e9 : 1;
+  return uint64_t(std::stod(m == 1 ? s : s.substr(0, s.size() - 1)) * m);
+}
+
+HalfedgeMesh from_triangles(const std::vector<Vec3>& p, const std::vector<unsigned>& idx) {
+  HalfedgeMesh m;
+  for (const Vec3& x : p) m.add_vertex(x);
+  std::vector<uint64_t> off{0}, ind(idx.begin(), idx.end());
+  for (size_t i = 0; i < idx.size() / 3; ++i) off.push_back(3 * (i + 1));
+  m.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+  return m;
+}
+
+void row(const std::string& input, uint64_t faces, double ratio, const char* tool, double secs,
+         uint64_t out_faces, const CompareResult& c) {
+  const double D = c.diagonal > 0 ? c.diagonal : 1;
+  std::printf("%-10s %10llu %6.0f%% %-20s %8.3f %9.2f %10llu %9.4f%% %9.4f%%\n", input.c_str(),
+              (unsigned long long)faces, ratio * 100, tool, secs, faces / secs / 1e6,
+              (unsigned long long)out_faces, 100 * c.symmetric.max / D, 100 * c.symmetric.mean / D);
+  std::fflush(stdout);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<std::string> sizes;
+  for (int i = 1; i < argc; ++i) sizes.push_back(argv[i]);
+  if (sizes.empty()) sizes = {"bunny", "1M", "4M", "16M"};
+  const std::string work = std::getenv("WORK") ? std::getenv("WORK") : "/tmp/meshpipe-bench";
+  fs::create_directories(work);
+  std::printf("%-10s %10s %7s %-20s %8s %9s %10s %10s %10s\n", "input", "faces", "target", "tool",
+              "time s", "Mfaces/s", "faces out", "max err", "mean err");
+  for (const std::string& size : sizes) {
+    std::string file;
+    if (size == "bunny") {
+      file = std::string(MESHPIPE_SHARED_DATA_DIR) + "/bunny.obj";
+      if (!fs::exists(file)) {
+        std::printf("%-10s (no %s)\n", "bunny", file.c_str());
+        continue;
+      }
+    } else {
+      file = work + "/synth_" + size + ".ply";
+      if (!fs::exists(file)) {
+        SynthOptions so;
+        so.faces = parse_count(size);
+        so.seed = 11;
+        PlyWriter w(file);
+        synthesize_scan(w, so);
+      }
+    }
+    const HalfedgeMesh original = load_mesh(file).mesh;
+    const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);
+    const uint64_t F = original.n_faces();
+    std::vector<float> pos;
+    std::vector<Vec3> pts = original.positions();
+    for (const Vec3& p : pts) pos.insert(pos.end(), {float(p.x()), float(p.y()), float(p.z())});
+    std::vector<unsigned> idx;
+    for (Face f : original.faces())
+      for (Vertex v : original.vertices(f)) idx.push_back(v.idx());
+    CompareOptions co;
+    co.samples = std::min<uint64_t>(2000000, 10 * F);
+    const std::string store = work + "/simplify_" + size + ".mps";
+    for (double ratio : {0.1, 0.01}) {
+      const uint64_t target = uint64_t(F * ratio);
+      {  // meshoptimizer 0.18, no error limit
+        std::vector<unsigned> out(idx.size());
+        const double t = now();
+        const size_t n = meshopt_simplify(out.data(), idx.data(), idx.size(), pos.data(),
+                                          pts.size(), 12, 3 * target, 1.0f, 0, nullptr);
+        const double dt = now() - t;
+        out.resize(n);
+        HalfedgeMesh m = from_triangles(pts, out);
+        const ChunkedMesh view = ChunkedMesh::from_mesh(m);
+        row(size, F, ratio, "meshoptimizer 0.18", dt, n / 3, compare_meshes(orig_view, view, co));
+      }
+      {  // MeshPipe in memory
+        HalfedgeMesh m = original;
+        SimplifyOptions o;
+        o.ratio = ratio;
+        const double t = now();
+        simplify(m, nullptr, o);
+        const double dt = now() - t;
+        const ChunkedMesh view = ChunkedMesh::from_mesh(m);
+        row(size, F, ratio, "meshpipe (memory)", dt, m.n_faces(),
+            compare_meshes(orig_view, view, co));
+      }
+      {  // MeshPipe on a store of chunks (import not timed: it is done once per scan)
+        fs::remove_all(store);
+        ImportOptions io;
+        io.chunk_faces = uint32_t(std::clamp<uint64_t>(F / 16, 4096, 131072));
+        import_mesh(file, store, io);
+        ChunkedMesh cm = ChunkedMesh::open(store, 1ull << 30);
+        SimplifyOptions o;
+        o.ratio = ratio;
+        const double t = now();
+        simplify(cm, nullptr, o);
+        const double dt = now() - t;
+        row(size, F, ratio, "meshpipe (store)", dt, cm.n_faces(),
+            compare_meshes(orig_view, cm, co));
+        fs::remove_all(store);
+      }
+    }
+  }
+  return 0;
+}
