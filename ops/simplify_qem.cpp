@@ -8,6 +8,8 @@
 
 #include "core/huge_alloc.h"
 
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
@@ -110,6 +112,43 @@ double point_triangle_distance2(const Vec3& p, const Vec3& a, const Vec3& b, con
 
 constexpr double kBoundaryWeight = 10.0;
 
+/// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
+/// octave wide, about 2%): push and pop in O(1) amortized. Within a bucket the order is
+/// arbitrary, which matters less than the stale entries a lazy binary heap would sift.
+template <class Item>
+class BucketQueue {
+ public:
+  static constexpr int kPerOctave = 32, kOctaves = 440;  // 2^-220 .. 2^220
+  BucketQueue() : buckets_(kPerOctave * kOctaves + 1) {}
+  static size_t bucket(double cost) {
+    if (!(cost > 0)) return 0;
+    int e;
+    const double m = std::frexp(cost, &e);  // cost = m * 2^e, m in [0.5, 1)
+    const double x = (double(e) - 1 + std::log2(2 * m) + kOctaves / 2) * kPerOctave;
+    if (x < 1) return 1;
+    return std::min<size_t>(size_t(x), size_t(kPerOctave) * kOctaves);
+  }
+  void push(const Item& it) {
+    const size_t b = bucket(it.cost);
+    buckets_[b].push_back(it);
+    if (b < lowest_) lowest_ = b;
+    ++size_;
+  }
+  bool empty() const { return size_ == 0; }
+  size_t size() const { return size_; }
+  Item pop() {
+    while (buckets_[lowest_].empty()) ++lowest_;
+    Item it = buckets_[lowest_].back();
+    buckets_[lowest_].pop_back();
+    --size_;
+    return it;
+  }
+
+ private:
+  std::vector<std::vector<Item>> buckets_;
+  size_t lowest_ = 0, size_ = 0;
+};
+
 class Engine {
  public:
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
@@ -120,6 +159,7 @@ class Engine {
     seam_.assign(nv_, 0);
     for (size_t i = 0; i < nv_; ++i) seam_[i] = locked_[i] == 2;
     tri_alive_.assign(nt_, 1);
+    mark_.assign(nv_, 0);
     vert_alive_.assign(nv_, 0);
     stamp_.assign(nv_, 0);
     vtris_.resize(nv_);
@@ -141,6 +181,96 @@ class Engine {
   }
 
   Output run(bool record, const std::function<bool()>& cancelled) {
+    return L_.batched ? run_batched(record, cancelled) : run_greedy(record, cancelled);
+  }
+
+  /// Passes: cost every edge (in parallel), sort by error, collapse the cheapest whose
+  /// neighbourhoods are untouched in this pass, up to half of what is still needed.
+  Output run_batched(bool record, const std::function<bool()>& cancelled) {
+    HugeVector<uint64_t>().swap(edges_);
+    batched_ = true;
+    Output out;
+    const uint64_t sample_every = std::max<uint64_t>(1, nt_ / 512);
+    uint64_t since_sample = 0;
+    std::vector<uint32_t> touched(nv_, 0);
+    uint32_t pass = 0;
+    struct Entry {
+      double error, cost;
+      uint32_t u, v;
+    };
+    HugeVector<Entry> cands;
+    bool stop = false;
+    while (!stop && faces_ > L_.target_faces) {
+      ++pass;
+      if (cancelled && cancelled()) break;
+      // cost every live edge once (from its lower vertex), in parallel blocks of vertices
+      const size_t blocks = std::max<size_t>(1, std::min<size_t>(64, nv_ / 4096));
+      std::vector<std::vector<Entry>> part(blocks);
+      tbb::parallel_for(size_t(0), blocks, [&](size_t bi) {
+        const size_t lo = nv_ * bi / blocks, hi = nv_ * (bi + 1) / blocks;
+        std::vector<uint32_t> nb;
+        Cand c;
+        for (size_t a = lo; a < hi; ++a) {
+          if (!vert_alive_[a]) continue;
+          nb.clear();
+          for (uint32_t t : vtris_[a])
+            if (tri_alive_[t])
+              for (uint32_t b : T_[t])
+                if (b > a) nb.push_back(b);
+          std::sort(nb.begin(), nb.end());
+          nb.erase(std::unique(nb.begin(), nb.end()), nb.end());
+          for (uint32_t b : nb)
+            if (evaluate(uint32_t(a), b, c)) part[bi].push_back({c.error, c.cost, c.u, c.v});
+        }
+      });
+      cands.clear();
+      for (auto& p : part) cands.insert(cands.end(), p.begin(), p.end());
+      if (cands.empty()) break;
+      tbb::parallel_sort(cands.begin(), cands.end(), [](const Entry& x, const Entry& y) {
+        return x.error != y.error ? x.error < y.error : x.cost < y.cost;
+      });
+      const uint64_t want = std::max<uint64_t>(1, (faces_ - L_.target_faces + 3) / 4);
+      uint64_t done = 0;
+      for (const Entry& e : cands) {
+        if (faces_ <= L_.target_faces || done >= want) break;
+        if (L_.max_error > 0 && e.error > L_.max_error) {
+          stop = true;
+          break;
+        }
+        if (touched[e.u] == pass || touched[e.v] == pass) continue;
+        if (!vert_alive_[e.u] || !vert_alive_[e.v]) continue;
+        Cand c;
+        if (!evaluate(e.u, e.v, c) || c.u != e.u) continue;
+        if (!collapse_ok(c.u, c.v, c.p)) continue;
+        // the neighbourhood changes: nothing around it collapses again in this pass
+        for (uint32_t w : {c.u, c.v})
+          for (uint32_t t : vtris_[w])
+            if (tri_alive_[t])
+              for (uint32_t x : T_[t]) touched[x] = pass;
+        do_collapse(c.u, c.v, c.p);
+        ++done;
+        ++out.collapses;
+        out.max_error = std::max(out.max_error, c.error);
+        if (record && ++since_sample >= sample_every) {
+          since_sample = 0;
+          out.curve.error.push_back(out.max_error);
+          out.curve.faces.push_back(faces_);
+        }
+      }
+      if (done == 0) break;
+    }
+    if (record) {
+      out.curve.error.push_back(out.max_error);
+      out.curve.faces.push_back(faces_);
+    }
+    out.faces = faces_;
+    out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
+    out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
+    return out;
+  }
+
+  /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
+  Output run_greedy(bool record, const std::function<bool()>& cancelled) {
     {  // every edge once, heapified in one go
       HugeVector<Item> items;
       items.reserve(edges_.size());
@@ -149,7 +279,7 @@ class Engine {
         if (evaluate(uint32_t(k >> 32), uint32_t(k), c))
           items.push_back(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
       HugeVector<uint64_t>().swap(edges_);
-      heap_ = std::priority_queue<Item, HugeVector<Item>>(std::less<Item>(), std::move(items));
+      for (const Item& it : items) heap_.push(it);
     }
     Output out;
     uint64_t since_poll = 0, since_sample = 0;
@@ -159,8 +289,7 @@ class Engine {
         since_poll = 0;
         if (cancelled()) break;
       }
-      const Item it = heap_.top();
-      heap_.pop();
+      const Item it = heap_.pop();
       if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
           stamp_[it.v] != it.sv)
         continue;
@@ -218,7 +347,7 @@ class Engine {
     e.reserve(3 * nt_);
     for (uint32_t t = 0; t < nt_; ++t)
       for (int k = 0; k < 3; ++k) e.emplace_back(key(T_[t][k], T_[t][(k + 1) % 3]), t * 3 + k);
-    std::sort(e.begin(), e.end());
+    tbb::parallel_sort(e.begin(), e.end());
     boundary_.assign(nv_, 0);
     for (size_t i = 0; i < e.size();) {
       size_t j = i;
@@ -339,40 +468,38 @@ class Engine {
 
   /// Link condition, normal flips, and the optional guards, for u -> v at p.
   bool collapse_ok(uint32_t u, uint32_t v, const Vec3& p) {
-    // neighbours of u and v
-    nu_.clear();
-    nv_set_.clear();
+    // neighbours of u and v, counted with epoch marks (no sorting)
+    if (epoch_ >= 0xfffffff0u) {
+      std::fill(mark_.begin(), mark_.end(), 0);
+      epoch_ = 0;
+    }
+    ++epoch_;
+    const uint32_t eu = epoch_;
     int shared = 0;
+    size_t n_u = 0, n_v = 0;
     for (uint32_t t : vtris_[u]) {
       if (!tri_alive_[t]) continue;
       if (has(t, v)) ++shared;
       for (uint32_t x : T_[t])
-        if (x != u) nu_.push_back(x);
-    }
-    for (uint32_t t : vtris_[v]) {
-      if (!tri_alive_[t]) continue;
-      for (uint32_t x : T_[t])
-        if (x != v) nv_set_.push_back(x);
+        if (x != u && mark_[x] != eu) mark_[x] = eu, ++n_u;
     }
     if (shared == 0) return false;
-    std::sort(nu_.begin(), nu_.end());
-    nu_.erase(std::unique(nu_.begin(), nu_.end()), nu_.end());
-    std::sort(nv_set_.begin(), nv_set_.end());
-    nv_set_.erase(std::unique(nv_set_.begin(), nv_set_.end()), nv_set_.end());
+    const uint32_t ev = ++epoch_;  // second mark: seen from v (and from u, if == eu before)
     int common = 0;
-    for (size_t i = 0, j = 0; i < nu_.size() && j < nv_set_.size();) {
-      if (nu_[i] < nv_set_[j])
-        ++i;
-      else if (nu_[i] > nv_set_[j])
-        ++j;
-      else
-        ++common, ++i, ++j;
+    for (uint32_t t : vtris_[v]) {
+      if (!tri_alive_[t]) continue;
+      for (uint32_t x : T_[t]) {
+        if (x == v || mark_[x] == ev) continue;
+        if (mark_[x] == eu) ++common;
+        mark_[x] = ev;
+        ++n_v;
+      }
     }
     if (common != shared) return false;  // would pinch the surface (link condition)
     if (boundary_[u] && boundary_[v] && shared != 1) return false;
     if (L_.max_valence) {
       // valence of v after: neighbours of both, minus u and v, minus merged duplicates
-      const size_t val = nu_.size() + nv_set_.size() - common - 2;
+      const size_t val = n_u + n_v - common - 2;
       if (val > L_.max_valence) return false;
     }
     // the triangles that stay, with u or v moved to p
@@ -507,7 +634,8 @@ class Engine {
         if (x != v) nbr_.push_back(x);
     std::sort(nbr_.begin(), nbr_.end());
     nbr_.erase(std::unique(nbr_.begin(), nbr_.end()), nbr_.end());
-    for (uint32_t x : nbr_) push_edge(v, x);
+    if (!batched_)
+      for (uint32_t x : nbr_) push_edge(v, x);
   }
 
   std::vector<Vec3>& P_;
@@ -515,17 +643,19 @@ class Engine {
   const Limits L_;
   const size_t nv_, nt_;
   HugeVector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
-  HugeVector<uint32_t> stamp_;
+  HugeVector<uint32_t> stamp_, mark_;
+  uint32_t epoch_ = 0;
   std::vector<std::vector<uint32_t>> vtris_;
   HugeVector<Quadric> Q_;
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
   std::vector<Cone> cones_;
   double dev_rad_ = 0;  // the deviation limit in radians
   std::vector<std::vector<Vec3>> samples_;
-  std::priority_queue<Item, HugeVector<Item>> heap_;
+  BucketQueue<Item> heap_;
   HugeVector<uint64_t> edges_;  // every edge once (key), until the heap is built
+  bool batched_ = false;
   uint64_t faces_ = 0;
-  std::vector<uint32_t> nu_, nv_set_, nbr_;
+  std::vector<uint32_t> nbr_;
   std::vector<std::pair<uint32_t, std::array<Vec3, 3>>> new_faces_;
   std::vector<Vec3> pts_;
 };
