@@ -1,0 +1,86 @@
+"""MeshSimplification (Listing 9) on a Mesh and on a ChunkedMesh, `meshpipe simplify` and
+`meshpipe compare`."""
+
+import os
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import meshpipe as mp
+
+DATA = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "data")
+BUNNY = os.path.abspath(os.path.join(DATA, "bunny.obj"))
+needs_bunny = pytest.mark.skipif(not os.path.exists(BUNNY), reason="no shared bunny")
+
+
+@needs_bunny
+def test_listing9_as_printed_keeps_the_locked_boundary():
+    from meshpipe import MeshSimplification
+
+    mesh = mp.load(BUNNY)
+    rim = mesh.select_boundary_vertices()
+    rim_points = {tuple(mesh.points()[v.idx()]) for v in rim.selected() if not mesh.is_isolated(v)}
+    locked = mesh.select_boundary_vertices().invert()  # only these may move
+    r = MeshSimplification.simplify(mesh, locked, n_vertices=8_000, aspect_ratio=10,
+                                    edge_length=0, max_valence=0, normal_deviation=0,
+                                    hausdorff_error=0)
+    assert r["faces_after"] < r["faces_before"] / 4
+    assert mesh.is_valid_topology()
+    pts = {tuple(p) for p in mesh.points()}
+    assert rim_points <= pts  # every boundary vertex kept, bit for bit
+    assert mesh.select_boundary_edges().n_selected() == 223
+
+
+@needs_bunny
+def test_ratio_on_a_store_meets_the_target_and_commits(tmp_path):
+    store = str(tmp_path / "b.mps")
+    mp.import_mesh(BUNNY, store, chunk_faces=800)
+    mesh = mp.open(store, memory="2M")
+    r = mp.MeshSimplification.simplify(mesh, ratio=0.1)
+    assert abs(mesh.n_faces() - 6945) <= 70
+    assert len(r["passes"]) >= 2 and r["passes"][0]["chunks"] > r["passes"][-1]["chunks"]
+    mesh.commit()
+    again = mp.open(store)
+    assert again.n_faces() == mesh.n_faces()
+    out = str(tmp_path / "b.ply")
+    again.export(out)
+    assert mp.load(out).is_valid_topology()
+
+
+def test_bad_arguments_raise():
+    mesh = mp.Mesh()
+    with pytest.raises(ValueError):
+        mp.MeshSimplification.simplify(mesh, ratio=2.0)
+    with pytest.raises(ValueError):
+        mp.MeshSimplification.simplify(mesh, mesh.empty_face_selection())
+
+
+@needs_bunny
+def test_cli_simplify_and_compare(tmp_path):
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if not exe:
+        pytest.skip("no meshpipe executable")
+    out = str(tmp_path / "b10.ply")
+    r = subprocess.run([exe, "simplify", BUNNY, out, "--faces", "6945"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    assert 6940 <= mp.load(out).n_faces() <= 6945
+    r = subprocess.run([exe, "compare", BUNNY, out, "--samples", "200000"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0, r.stderr
+    line = [x for x in r.stdout.splitlines() if x.startswith("symmetric")][0]
+    pct = float(line.split("max")[1].split("(")[1].split("%")[0])
+    assert 0 < pct < 0.5  # the bunny at 10%: about 0.2% of the diagonal
+    # a store in, a store out; the input store is left as it was
+    store = str(tmp_path / "b.mps")
+    mp.import_mesh(BUNNY, store, chunk_faces=2000)
+    r = subprocess.run([exe, "simplify", store, str(tmp_path / "s.mps"), "--ratio", "0.05",
+                        "--memory", "16M"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert mp.open(store).n_faces() == 69451
+    assert abs(mp.open(str(tmp_path / "s.mps")).n_faces() - 3473) <= 35
+    r = subprocess.run([exe, "simplify", BUNNY, str(tmp_path / "x.ply")], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "target" in r.stderr
