@@ -430,6 +430,9 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
   return first;
 }
 
+/// Chunks whose error curves are recorded in a pass (beyond this, an even sample).
+constexpr uint32_t kCurveChunks = 16;
+
 /// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
                         uint64_t goal, SimplifyResult& res, const ProgressFn& progress) {
@@ -443,35 +446,48 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const double frac = pass.faces_before ? double(goal) / double(pass.faces_before) : 1.0;
   ProgressFn p1, p2;
   if (progress) {
-    p1 = [&](double f) { return progress(0.5 * f); };
-    p2 = [&](double f) { return progress(0.5 + 0.5 * f); };
+    p1 = [&](double f) { return progress(0.3 * f); };
+    p2 = [&](double f) { return progress(0.3 + 0.7 * f); };
   }
-  mesh.for_each_chunk(
-      [&](const Chunk& ro) {
-        Chunk copy = ro;  // the curve run must not change the chunk
-        before[ro.id] = ro.mesh.n_faces();
-        const uint64_t floor = uint64_t(double(before[ro.id]) * frac / 8);
-        curves[ro.id] = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false).curve;
-      },
-      p1);
+  // Error curves: of every chunk when there are few, else of an even sample of them (whose
+  // faces stand for all), so that a pass over thousands of chunks simplifies each chunk once.
+  std::vector<uint32_t> sample;
+  const bool sampled = L > kCurveChunks;
+  for (uint32_t c = 0; c < L; c += sampled ? (L + kCurveChunks - 1) / kCurveChunks : 1)
+    sample.push_back(c);
+  std::atomic<uint64_t> sample_faces{0};
+  tbb::parallel_for(size_t(0), sample.size(), [&](size_t i) {
+    const uint32_t c = sample[i];
+    Chunk copy = *mesh.pin(c);  // the curve run must not change the chunk
+    before[c] = copy.mesh.n_faces();
+    sample_faces += before[c];
+    const uint64_t floor = uint64_t(double(before[c]) * frac / 8);
+    curves[c] = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false).curve;
+  });
+  if (progress && !progress(0.3)) throw Cancelled();
+  (void)p1;
+  const double scale_up =
+      sampled && sample_faces > 0 ? double(pass.faces_before) / double(sample_faces) : 1.0;
   // The global error budget: the smallest error at which the chunks together keep no more
-  // than the goal (binary search over every recorded error).
+  // than the aim (binary search over every recorded error).
   std::vector<double> errs;
-  for (auto& c : curves) errs.insert(errs.end(), c.error.begin(), c.error.end());
+  for (uint32_t c : sample) errs.insert(errs.end(), curves[c].error.begin(), curves[c].error.end());
   std::sort(errs.begin(), errs.end());
   errs.erase(std::unique(errs.begin(), errs.end()), errs.end());
   auto total_at = [&](double e) {
     uint64_t t = 0;
-    for (uint32_t c = 0; c < L; ++c) t += curves[c].faces_at(e, before[c]);
-    return t;
+    for (uint32_t c : sample) t += curves[c].faces_at(e, before[c]);
+    return uint64_t(double(t) * scale_up);
   };
   // What this pass can reach at all (seams locked) bounds what it should aim for: the faces
   // the locks keep stay for the next pass, the rest is cut by the same ratio as the whole
-  // (so that an early pass does not spend the error budget of the final one).
+  // (so that an early pass does not spend the error budget of the final one). A sampled
+  // estimate aims 3% high: the next pass trims, nothing could undo an overshoot.
   const double F = double(pass.faces_before);
   const double min_reachable = double(total_at(errs.empty() ? 0.0 : errs.back()));
-  const double aim =
+  double aim =
       F > 0 ? std::max(double(goal), double(goal) + min_reachable * (1.0 - double(goal) / F)) : 0.0;
+  if (sampled) aim *= 1.03;
   double eps = errs.empty() ? 0.0 : errs.back();
   size_t lo = 0, hi = errs.size();
   while (lo < hi) {
@@ -484,24 +500,31 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   if (lo < errs.size()) eps = errs[lo];
   // Each chunk stops where its curve reaches eps (the same error everywhere), never below its
   // floor; when the pass can reach the goal, what the discrete curves leave below it is
-  // handed back to the chunks in proportion, so the goal is met closely.
-  std::vector<uint64_t> keep(L);
-  uint64_t sum_keep = 0;
-  for (uint32_t c = 0; c < L; ++c) {
-    keep[c] = std::max<uint64_t>(curves[c].faces_at(eps, before[c]),
-                                 uint64_t(double(before[c]) * frac / 8));
-    sum_keep += keep[c];
+  // handed back to the chunks in proportion, so the goal is met closely. Sampled: each chunk
+  // runs until its next collapse would exceed eps.
+  std::vector<uint64_t> keep(L, 0);
+  if (!sampled) {
+    uint64_t sum_keep = 0;
+    for (uint32_t c = 0; c < L; ++c) {
+      keep[c] = std::max<uint64_t>(curves[c].faces_at(eps, before[c]),
+                                   uint64_t(double(before[c]) * frac / 8));
+      sum_keep += keep[c];
+    }
+    if (min_reachable <= double(goal) && sum_keep < goal && sum_keep > 0) {
+      const double scale = double(goal) / double(sum_keep);
+      for (uint32_t c = 0; c < L; ++c)
+        keep[c] = std::min<uint64_t>(before[c], uint64_t(std::llround(keep[c] * scale)));
+    }
   }
-  if (min_reachable <= double(goal) && sum_keep < goal && sum_keep > 0) {
-    const double scale = double(goal) / double(sum_keep);
-    for (uint32_t c = 0; c < L; ++c)
-      keep[c] = std::min<uint64_t>(before[c], uint64_t(std::llround(keep[c] * scale)));
-  }
+  const double limit =
+      sampled ? (opt.max_error > 0 ? std::min(opt.max_error, eps) : eps) : opt.max_error;
   std::atomic<uint64_t> collapses{0};
   std::mutex mu;
   mesh.for_each_chunk_mut(
       [&](Chunk& ch) {
-        qem::Output o = simplify_chunk(ch, movable, opt, keep[ch.id], opt.max_error, false, true);
+        const uint64_t target =
+            sampled ? uint64_t(double(ch.mesh.n_faces()) * frac / 8) : keep[ch.id];
+        qem::Output o = simplify_chunk(ch, movable, opt, target, limit, false, true);
         collapses += o.collapses;
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);
