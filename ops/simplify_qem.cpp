@@ -110,7 +110,7 @@ double point_triangle_distance2(const Vec3& p, const Vec3& a, const Vec3& b, con
   return (ap - ab * v - ac * w).squaredNorm();
 }
 
-constexpr double kBoundaryWeight = 10.0;
+constexpr double kBoundaryWeight = 100.0;
 
 /// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
 /// octave wide, about 2%): push and pop in O(1) amortized. Within a bucket the order is
