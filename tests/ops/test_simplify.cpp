@@ -262,3 +262,29 @@ TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   EXPECT_LT(em.symmetric.max, 0.003 * em.diagonal);  // 0.3% of the diagonal
   fs::remove_all(store);
 }
+
+TEST(Simplify, LargeMeshesUseThePartsPathAndStayClosed) {
+  SynthOptions so;
+  so.faces = 260000;  // above the size where the first part runs on every core
+  so.holes = 0;
+  so.seed = 9;
+  const std::string ply = tmp("large.ply");
+  {
+    PlyWriter w(ply);
+    synthesize_scan(w, so);
+  }
+  HalfedgeMesh m = load_mesh(ply).mesh;
+  const HalfedgeMesh original = m;
+  SimplifyOptions o;
+  o.ratio = 0.05;
+  SimplifyResult r = simplify(m, nullptr, o);
+  EXPECT_NEAR(double(m.n_faces()), 0.05 * r.faces_before, 0.01 * 0.05 * r.faces_before);
+  EXPECT_EQ(boundary_edges(m), 0u);
+  EXPECT_TRUE(m.check_topology().ok());
+  CompareOptions co;
+  co.samples = 200000;
+  CompareResult c =
+      compare_meshes(ChunkedMesh::from_mesh(original), ChunkedMesh::from_mesh(m), co);
+  EXPECT_LT(c.symmetric.max, 0.01 * c.diagonal) << to_text(c);
+  fs::remove(ply);
+}
