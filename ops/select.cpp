@@ -244,27 +244,6 @@ Selection select_boundary(const ChunkedMesh& mesh, ElementKind kind, const Progr
   return out;
 }
 
-namespace {
-/// Calls fn(local index) for every live element of kind k of a chunk mesh.
-template <class Fn>
-void for_each_live(const HalfedgeMesh& m, ElementKind k, Fn&& fn) {
-  switch (k) {
-    case ElementKind::Vertex:
-      for (Vertex v : m.vertices()) fn(v.idx());
-      break;
-    case ElementKind::Halfedge:
-      for (Halfedge h : m.halfedges()) fn(h.idx());
-      break;
-    case ElementKind::Edge:
-      for (Edge e : m.edges()) fn(e.idx());
-      break;
-    case ElementKind::Face:
-      for (Face f : m.faces()) fn(f.idx());
-      break;
-  }
-}
-}  // namespace
-
 Selection select_by_expr(const ChunkedMesh& mesh, ElementKind kind,
                          const std::function<bool(Handle)>& fn, const ProgressFn& progress) {
   auto ix = mesh.seam_index();
@@ -274,7 +253,7 @@ Selection select_by_expr(const ChunkedMesh& mesh, ElementKind kind,
       [&](const Chunk& ch, std::vector<uint8_t>& mask) {
         const auto& skip = ix->non_canonical(kind, ch.id);
         size_t s = 0;
-        for_each_live(ch.mesh, kind, [&](uint32_t i) {
+        detail::for_each_live(ch.mesh, kind, [&](uint32_t i) {
           while (s < skip.size() && skip[s] < i) ++s;
           if (s < skip.size() && skip[s] == i) return;
           mask[i] = fn(Handle(ch.id, i)) ? 1 : 0;

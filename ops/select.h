@@ -115,6 +115,24 @@ void fill_selection(const ChunkedMesh& mesh, const SeamIndex& index, Selection& 
                     bool parallel, CopyRule rule, const ProgressFn& progress);
 /// Size of kind `k` in a chunk mesh's storage.
 size_t storage_size(const HalfedgeMesh& m, ElementKind k);
+/// Calls fn(local index) for every live element of kind `k` of a chunk mesh, in index order.
+template <class Fn>
+void for_each_live(const HalfedgeMesh& m, ElementKind k, Fn&& fn) {
+  switch (k) {
+    case ElementKind::Vertex:
+      for (Vertex v : m.vertices()) fn(v.idx());
+      break;
+    case ElementKind::Halfedge:
+      for (Halfedge h : m.halfedges()) fn(h.idx());
+      break;
+    case ElementKind::Edge:
+      for (Edge e : m.edges()) fn(e.idx());
+      break;
+    case ElementKind::Face:
+      for (Face f : m.faces()) fn(f.idx());
+      break;
+  }
+}
 }  // namespace detail
 
 }  // namespace meshpipe

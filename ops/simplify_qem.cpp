@@ -6,9 +6,9 @@
 // as samples on the faces for the Hausdorff guard, aspect ratio, edge length and valence.
 #include "ops/simplify_qem.h"
 
+#include "core/geometry.h"
 #include "core/huge_alloc.h"
 
-#include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 #include <Eigen/Dense>
 #include <algorithm>
@@ -87,29 +87,6 @@ struct Cone {
   }
 };
 
-double point_triangle_distance2(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
-  // Ericson, Real-Time Collision Detection, 5.1.5
-  const Vec3 ab = b - a, ac = c - a, ap = p - a;
-  const double d1 = ab.dot(ap), d2 = ac.dot(ap);
-  if (d1 <= 0 && d2 <= 0) return ap.squaredNorm();
-  const Vec3 bp = p - b;
-  const double d3 = ab.dot(bp), d4 = ac.dot(bp);
-  if (d3 >= 0 && d4 <= d3) return bp.squaredNorm();
-  const double vc = d1 * d4 - d3 * d2;
-  if (vc <= 0 && d1 >= 0 && d3 <= 0) return (ap - (d1 / (d1 - d3)) * ab).squaredNorm();
-  const Vec3 cp = p - c;
-  const double d5 = ab.dot(cp), d6 = ac.dot(cp);
-  if (d6 >= 0 && d5 <= d6) return cp.squaredNorm();
-  const double vb = d5 * d2 - d1 * d6;
-  if (vb <= 0 && d2 >= 0 && d6 <= 0) return (ap - (d2 / (d2 - d6)) * ac).squaredNorm();
-  const double va = d3 * d6 - d5 * d4;
-  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0)
-    return (bp - ((d4 - d3) / ((d4 - d3) + (d5 - d6))) * (c - b)).squaredNorm();
-  const double den = 1.0 / (va + vb + vc);
-  const double v = vb * den, w = vc * den;
-  return (ap - ab * v - ac * w).squaredNorm();
-}
-
 constexpr double kBoundaryWeight = 100.0;
 
 /// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
@@ -181,92 +158,7 @@ class Engine {
   }
 
   Output run(bool record, const std::function<bool()>& cancelled) {
-    return L_.batched ? run_batched(record, cancelled) : run_greedy(record, cancelled);
-  }
-
-  /// Passes: cost every edge (in parallel), sort by error, collapse the cheapest whose
-  /// neighbourhoods are untouched in this pass, up to half of what is still needed.
-  Output run_batched(bool record, const std::function<bool()>& cancelled) {
-    HugeVector<uint64_t>().swap(edges_);
-    batched_ = true;
-    Output out;
-    const uint64_t sample_every = std::max<uint64_t>(1, nt_ / 512);
-    uint64_t since_sample = 0;
-    std::vector<uint32_t> touched(nv_, 0);
-    uint32_t pass = 0;
-    struct Entry {
-      double error, cost;
-      uint32_t u, v;
-    };
-    HugeVector<Entry> cands;
-    bool stop = false;
-    while (!stop && faces_ > L_.target_faces) {
-      ++pass;
-      if (cancelled && cancelled()) break;
-      // cost every live edge once (from its lower vertex), in parallel blocks of vertices
-      const size_t blocks = std::max<size_t>(1, std::min<size_t>(64, nv_ / 4096));
-      std::vector<std::vector<Entry>> part(blocks);
-      tbb::parallel_for(size_t(0), blocks, [&](size_t bi) {
-        const size_t lo = nv_ * bi / blocks, hi = nv_ * (bi + 1) / blocks;
-        std::vector<uint32_t> nb;
-        Cand c;
-        for (size_t a = lo; a < hi; ++a) {
-          if (!vert_alive_[a]) continue;
-          nb.clear();
-          for (uint32_t t : vtris_[a])
-            if (tri_alive_[t])
-              for (uint32_t b : T_[t])
-                if (b > a) nb.push_back(b);
-          std::sort(nb.begin(), nb.end());
-          nb.erase(std::unique(nb.begin(), nb.end()), nb.end());
-          for (uint32_t b : nb)
-            if (evaluate(uint32_t(a), b, c)) part[bi].push_back({c.error, c.cost, c.u, c.v});
-        }
-      });
-      cands.clear();
-      for (auto& p : part) cands.insert(cands.end(), p.begin(), p.end());
-      if (cands.empty()) break;
-      tbb::parallel_sort(cands.begin(), cands.end(), [](const Entry& x, const Entry& y) {
-        return x.error != y.error ? x.error < y.error : x.cost < y.cost;
-      });
-      const uint64_t want = std::max<uint64_t>(1, (faces_ - L_.target_faces + 3) / 4);
-      uint64_t done = 0;
-      for (const Entry& e : cands) {
-        if (faces_ <= L_.target_faces || done >= want) break;
-        if (L_.max_error > 0 && e.error > L_.max_error) {
-          stop = true;
-          break;
-        }
-        if (touched[e.u] == pass || touched[e.v] == pass) continue;
-        if (!vert_alive_[e.u] || !vert_alive_[e.v]) continue;
-        Cand c;
-        if (!evaluate(e.u, e.v, c) || c.u != e.u) continue;
-        if (!collapse_ok(c.u, c.v, c.p)) continue;
-        // the neighbourhood changes: nothing around it collapses again in this pass
-        for (uint32_t w : {c.u, c.v})
-          for (uint32_t t : vtris_[w])
-            if (tri_alive_[t])
-              for (uint32_t x : T_[t]) touched[x] = pass;
-        do_collapse(c.u, c.v, c.p);
-        ++done;
-        ++out.collapses;
-        out.max_error = std::max(out.max_error, c.error);
-        if (record && ++since_sample >= sample_every) {
-          since_sample = 0;
-          out.curve.error.push_back(out.max_error);
-          out.curve.faces.push_back(faces_);
-        }
-      }
-      if (done == 0) break;
-    }
-    if (record) {
-      out.curve.error.push_back(out.max_error);
-      out.curve.faces.push_back(faces_);
-    }
-    out.faces = faces_;
-    out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
-    out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
-    return out;
+    return run_greedy(record, cancelled);
   }
 
   /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
@@ -634,8 +526,7 @@ class Engine {
         if (x != v) nbr_.push_back(x);
     std::sort(nbr_.begin(), nbr_.end());
     nbr_.erase(std::unique(nbr_.begin(), nbr_.end()), nbr_.end());
-    if (!batched_)
-      for (uint32_t x : nbr_) push_edge(v, x);
+    for (uint32_t x : nbr_) push_edge(v, x);
   }
 
   std::vector<Vec3>& P_;
@@ -653,7 +544,6 @@ class Engine {
   std::vector<std::vector<Vec3>> samples_;
   BucketQueue<Item> heap_;
   HugeVector<uint64_t> edges_;  // every edge once (key), until the heap is built
-  bool batched_ = false;
   uint64_t faces_ = 0;
   std::vector<uint32_t> nbr_;
   std::vector<std::pair<uint32_t, std::array<Vec3, 3>>> new_faces_;

@@ -17,11 +17,6 @@ struct Limits {
   double max_error = 0;       ///< 0 = none
   double aspect_ratio = 0, edge_length = 0, normal_deviation_deg = 0, hausdorff = 0;
   unsigned max_valence = 0;
-  /// Collapse in passes (every edge costed, sorted, the cheapest taken while their
-  /// neighbourhoods do not overlap) rather than strictly greedy with a priority queue: several
-  /// times faster on large meshes (sequential memory, parallel costing), about the same
-  /// quality.
-  bool batched = false;
 };
 
 /// The error curve of a run: after each collapse, the largest error so far and the faces left.

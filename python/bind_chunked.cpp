@@ -537,25 +537,6 @@ Volume volume_of(py::handle v) {
       "radius) or a BBox");
 }
 
-/// Calls fn(local index) for every live element of kind k.
-template <class Fn>
-void for_each_live_element(const HalfedgeMesh& m, ElementKind k, Fn&& fn) {
-  switch (k) {
-    case ElementKind::Vertex:
-      for (Vertex v : m.vertices()) fn(v.idx());
-      break;
-    case ElementKind::Halfedge:
-      for (Halfedge h : m.halfedges()) fn(h.idx());
-      break;
-    case ElementKind::Edge:
-      for (Edge e : m.edges()) fn(e.idx());
-      break;
-    case ElementKind::Face:
-      for (Face f : m.faces()) fn(f.idx());
-      break;
-  }
-}
-
 /// Calls a vectorized predicate on `arg` and copies its n booleans to `mask`.
 void predicate_mask(const py::function& fn, py::array arg, size_t n, uint32_t chunk,
                     uint8_t* mask) {
@@ -613,7 +594,7 @@ void add_selection_api(Class& c) {
               // The Python mesh must stay usable inside the expression: no borrowing here.
               const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
               std::vector<uint8_t> mask(detail::storage_size(hm, k), 0);
-              for_each_live_element(hm, k, [&](uint32_t i) {
+              detail::for_each_live(hm, k, [&](uint32_t i) {
                 mask[i] = py::bool_(fn(typed_handle(Handle(0u, i), k))).cast<bool>();
               });
               return from_mask(self, k, mask);
