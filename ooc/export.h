@@ -21,14 +21,18 @@ struct ExportReport {
 
 /// Options of export_store().
 struct ExportOptions {
-  WriteOptions write;          ///< format options of the output file
-  uint64_t memory_budget = 0;  ///< chunk cache budget; 0 = default_memory_budget()
-  ProgressFn progress;         ///< fraction done; false cancels (throws Cancelled)
+  WriteOptions write;  ///< format options of the output file
+  /// Bytes of memory the export may use: the seam weld map and the batch buffers are charged
+  /// to it and the chunk cache gets the rest; 0 = default_memory_budget(). Peak RSS stays
+  /// within this plus a small constant (the runtime, the writer's buffer).
+  uint64_t memory_budget = 0;
+  ProgressFn progress;  ///< fraction done; false cancels (throws Cancelled)
 };
 
 /// Write the store at `store_path` to `out` (format from its extension). Vertices come chunk by
-/// chunk (each seam vertex once, from its owner), then faces chunk by chunk. Memory: the cache
-/// budget plus one id per distinct seam vertex.
+/// chunk (each seam vertex once, from its owner), then faces chunk by chunk. Memory: see
+/// ExportOptions::memory_budget; the weld map (16 bytes per distinct seam vertex) is the one
+/// part that grows with the store.
 /// @throws IoError, CorruptError, Cancelled; a half-written output is removed on failure
 ExportReport export_store(const std::string& store_path, const std::string& out,
                           const ExportOptions& options = {});

@@ -6,8 +6,10 @@
 // (3) route every face to its leaf's bucket on disk, and mark for every vertex which leaves use
 // it (vertices used by several leaves are seam vertices); unreferenced vertices go to the leaf
 // containing them; (4) build each leaf's halfedge mesh in parallel, find its seam vertices and
-// border halfedges, match borders across chunks, and write the chunks; then commit.
-// Vertex records are looked up through a bounded page cache, never by loading the whole array.
+// border halfedges (seam records, written to disk), match borders across chunks one range of
+// global ids at a time, and write the chunks; then commit.
+// Vertex records are looked up through bounded page caches, never by loading the whole array;
+// what each pass holds is charged to the one memory budget (see importer.cpp).
 #pragma once
 
 #include <cstdint>
@@ -21,8 +23,9 @@ namespace meshpipe {
 
 /// Options of import_mesh().
 struct ImportOptions {
-  /// Bytes of memory the import may use (page caches, buckets, chunks being built);
-  /// 0 = default_memory_budget(). Peak RSS stays near this whatever the input size.
+  /// Bytes of memory the import may use (page caches, buckets, chunks being built and kept,
+  /// seam records being matched); 0 = default_memory_budget(). Peak RSS stays within this plus
+  /// a small constant (the runtime, I/O buffers) whatever the input size.
   uint64_t memory_budget = 0;
   /// Target faces per chunk (kd-tree leaves hold about this many, at most twice).
   uint32_t chunk_faces = 131072;
@@ -55,6 +58,9 @@ struct ImportReport {
   uint64_t bytes_on_disk = 0;      ///< chunk files
   uint64_t raw_bytes = 0;          ///< their sections before compression
   uint64_t temp_bytes = 0;         ///< largest temporary space used
+  /// Ranges of global ids the seam matching was split into, so that each range's records fit
+  /// the budget (1 unless the seam records are large next to the budget).
+  uint64_t match_ranges = 0;
   ReadStats read;
   /// Wall time of each pass: spool, sample, route, build, match, write.
   std::vector<std::pair<std::string, double>> pass_seconds;

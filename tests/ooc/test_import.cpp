@@ -1,14 +1,21 @@
 // Out-of-core import: counts and traversal across seams equal to the in-core mesh of the same
-// file, import -> export round trips, verify, memory budget, cancellation and bad input.
+// file, import -> export round trips, verify, memory budget (import and export), the same store
+// whatever the thread count and budget, cancellation and bad input.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <tbb/global_control.h>
 #include <unistd.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <array>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <map>
+#include <memory>
 #include <set>
 
 #include "core/memory.h"
@@ -42,6 +49,40 @@ std::string synth_file(uint64_t faces, bool closed, uint64_t seed, const std::st
     synthesize_scan(w, o);
   }
   return p;
+}
+
+/// Runs `fn` in a child process and returns how much its peak RSS grew over its RSS before
+/// `fn`, or ~0 if `fn` threw. In a child, the figure leaves out the test process's own history;
+/// freed memory the child inherits is handed back first so that `fn` cannot reuse it unseen.
+uint64_t peak_rss_growth_in_child(const std::function<void()>& fn) {
+  int pipefd[2];
+  if (::pipe(pipefd) != 0) return ~uint64_t(0);
+  pid_t pid = ::fork();
+  if (pid < 0) return ~uint64_t(0);
+  if (pid == 0) {
+    ::close(pipefd[0]);
+    uint64_t growth = ~uint64_t(0);
+    try {
+#ifdef __GLIBC__
+      malloc_trim(0);
+#endif
+      reset_peak_rss();
+      const uint64_t before = current_rss_bytes();
+      fn();
+      growth = peak_rss_bytes() - before;
+    } catch (...) {
+    }
+    ssize_t w = ::write(pipefd[1], &growth, sizeof growth);
+    (void)w;
+    ::_exit(0);
+  }
+  ::close(pipefd[1]);
+  uint64_t growth = ~uint64_t(0);
+  if (::read(pipefd[0], &growth, sizeof growth) != ssize_t(sizeof growth)) growth = ~uint64_t(0);
+  ::close(pipefd[0]);
+  int status = 0;
+  ::waitpid(pid, &status, 0);
+  return growth;
 }
 
 std::string bunny() {
@@ -237,47 +278,87 @@ TEST(Import, ObjAttributesAreCarried) {
 }
 
 TEST(Import, PeakMemoryFollowsTheBudget) {
-  // A mesh whose decoded halfedge form is several times the budget, imported in a child
-  // process whose peak RSS growth is measured.
-  const std::string in = synth_file(600000, true, 3, "synth600k.ply");
+  // A mesh whose in-core halfedge form is several times the budget, imported and exported in
+  // child processes whose peak RSS growth is measured.
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "under AddressSanitizer RSS holds its shadow memory and freed-block quarantine";
+#endif
+  const std::string in = synth_file(2000000, true, 3, "synth2M.ply");
   const std::string store = tmp("budget.mps");
+  const std::string out = tmp("budget_out.ply");
   fs::remove_all(store);
   const uint64_t budget = 24ull << 20;
-  int pipefd[2];
-  ASSERT_EQ(::pipe(pipefd), 0);
-  pid_t pid = ::fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    ::close(pipefd[0]);
-    uint64_t growth = ~uint64_t(0);
-    try {
-      reset_peak_rss();
-      const uint64_t before = current_rss_bytes();
-      ImportOptions o;
-      o.memory_budget = budget;
-      o.chunk_faces = 16384;
-      import_mesh(in, store, o);
-      growth = peak_rss_bytes() - before;
-    } catch (...) {
-    }
-    ssize_t w = ::write(pipefd[1], &growth, sizeof growth);
-    (void)w;
-    ::_exit(0);
-  }
-  ::close(pipefd[1]);
-  uint64_t growth = 0;
-  ASSERT_EQ(::read(pipefd[0], &growth, sizeof growth), ssize_t(sizeof growth));
-  ::close(pipefd[0]);
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  ASSERT_NE(growth, ~uint64_t(0)) << "import failed in the child";
-  // The in-core mesh of this file takes far more than the budget...
-  const uint64_t incore = 600000ull * 300;
-  EXPECT_GT(incore, 5 * budget);
-  // ...while the import stays within the budget plus a constant for buffers and the runtime.
-  EXPECT_LT(growth, budget + (48ull << 20)) << "peak RSS growth " << growth;
+  // What the budget does not cover: the runtime (TBB threads' stacks, stdio buffers of the
+  // temporary files and the reader, the writer's buffer).
+  const uint64_t slack = 16ull << 20;
+  const uint64_t import_growth = peak_rss_growth_in_child([&] {
+    ImportOptions o;
+    o.memory_budget = budget;
+    o.chunk_faces = 16384;
+    import_mesh(in, store, o);
+  });
+  ASSERT_NE(import_growth, ~uint64_t(0)) << "import failed in the child";
+  const uint64_t export_growth = peak_rss_growth_in_child([&] {
+    ExportOptions o;
+    o.memory_budget = budget;
+    export_store(store, out, o);
+  });
+  ASSERT_NE(export_growth, ~uint64_t(0)) << "export failed in the child";
+  RecordProperty("import_peak_rss_growth", std::to_string(import_growth));
+  RecordProperty("export_peak_rss_growth", std::to_string(export_growth));
+  EXPECT_LT(import_growth, budget + slack) << "import peak RSS growth " << import_growth;
+  EXPECT_LT(export_growth, budget + slack) << "export peak RSS growth " << export_growth;
+  // Loaded after the children ran, so that none of them could reuse this memory.
+  LoadResult incore = load_mesh(in);
+  EXPECT_GT(incore.mesh.memory_bytes(), 4 * budget);
   ChunkedMesh cm = ChunkedMesh::open(store, budget);
-  EXPECT_GE(cm.n_faces(), 594000u);
+  EXPECT_EQ(cm.n_faces(), incore.mesh.n_faces());
+  EXPECT_EQ(cm.n_vertices(), incore.mesh.n_vertices());
+  LoadResult back = load_mesh(out);
+  EXPECT_EQ(back.mesh.n_faces(), incore.mesh.n_faces());
+  EXPECT_EQ(back.mesh.n_vertices(), incore.mesh.n_vertices());
+  fs::remove(out);
+  fs::remove_all(store);
+}
+
+TEST(Import, StoreIsTheSameWhateverThreadsAndBudget) {
+  // The chunk files must not depend on scheduling: one thread or several, a budget that keeps
+  // every chunk and matches the seams at once, or one that spills chunks and splits the
+  // matching into several ranges of global ids.
+  const std::string in = synth_file(600000, true, 3, "synth600k.ply");
+  auto run = [&](const std::string& name, uint64_t budget, int threads, ImportReport* rep) {
+    std::string store = tmp(name);
+    fs::remove_all(store);
+    std::unique_ptr<tbb::global_control> limit;
+    if (threads > 0)
+      limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    threads);
+    ImportOptions o;
+    o.memory_budget = budget;
+    o.chunk_faces = 16384;
+    *rep = import_mesh(in, store, o);
+    return Store::open(store).manifest();
+  };
+  ImportReport big, small1, small;
+  const Manifest a = run("same_big.mps", 512ull << 20, 0, &big);
+  const Manifest b = run("same_small1.mps", 4ull << 20, 1, &small1);
+  const Manifest c = run("same_small.mps", 4ull << 20, 0, &small);
+  EXPECT_EQ(big.match_ranges, 1u);
+  EXPECT_GT(small1.match_ranges, 1u);
+  EXPECT_GT(small.match_ranges, 1u);
+  ASSERT_GT(a.chunks.size(), 20u);
+  ASSERT_EQ(b.chunks.size(), a.chunks.size());
+  ASSERT_EQ(c.chunks.size(), a.chunks.size());
+  for (size_t i = 0; i < a.chunks.size(); ++i) {
+    EXPECT_EQ(b.chunks[i].checksum, a.chunks[i].checksum) << "chunk " << i;
+    EXPECT_EQ(c.chunks[i].checksum, a.chunks[i].checksum) << "chunk " << i;
+  }
+  EXPECT_EQ(b.seam_vertices, a.seam_vertices);
+  EXPECT_EQ(c.edges, a.edges);
+  EXPECT_EQ(small.unmatched_borders, big.unmatched_borders);
+  EXPECT_TRUE(verify_store(tmp("same_small.mps")).ok());
+  for (const char* name : {"same_big.mps", "same_small1.mps", "same_small.mps"})
+    fs::remove_all(tmp(name));
 }
 
 TEST(Import, CancelAndBadInputLeaveNoStore) {
