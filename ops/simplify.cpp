@@ -536,7 +536,7 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
 }
 
 /// Chunks whose error curves are recorded in a pass (beyond this, an even sample).
-constexpr uint32_t kCurveChunks = 16;
+constexpr uint32_t kCurveChunks = 64;
 
 /// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,

@@ -632,12 +632,13 @@ void add_selection_api(Class& c) {
                     predicate_mask(fn, predicate_array(ch.mesh, k),
                                    detail::storage_size(ch.mesh, k), ch.id, mask);
                   },
-                  false, p);
+                  true, p);  // chunks load in parallel; the GIL serializes the calls
             });
           },
           py::arg("predicate"),
           ("The " + pl +
-           " chosen by a vectorized predicate, called once per chunk with an (n, 3) float64\n"
+           " chosen by a vectorized predicate, called once per chunk (in any order, one call at a\n"
+           "time) with an (n, 3) float64\n"
            "array and returning n booleans: " +
            (k == ElementKind::Vertex ? std::string("the positions (a read-only view, no copy)")
             : k == ElementKind::Face ? std::string("the face centroids")
