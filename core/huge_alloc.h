@@ -1,12 +1,15 @@
-// An allocator for large, short-lived working arrays: blocks of 2 MiB and more are aligned to
-// 2 MiB and advised as transparent huge pages (MADV_HUGEPAGE), which cuts the page-fault cost
-// of touching fresh memory (the dominant cost of building big arrays on virtual machines).
-// Smaller blocks come from malloc as usual.
+// An allocator for large, short-lived working arrays: blocks of 2 MiB and more are mapped
+// directly (mmap, 2 MiB aligned) and advised as transparent huge pages (MADV_HUGEPAGE), which
+// cuts the page-fault cost of touching fresh memory (the dominant cost of building big arrays
+// on virtual machines), and unmapped when freed, so that they never linger in malloc's arenas
+// (which would keep them resident after a pass and break the memory budget). Smaller blocks
+// come from malloc as usual.
 #pragma once
 
 #include <sys/mman.h>
 
 #include <cstddef>
+#include <cstdint>
 #include <cstdlib>
 #include <new>
 #include <vector>
@@ -20,19 +23,33 @@ struct HugeAllocator {
   HugeAllocator() = default;
   template <class U>
   HugeAllocator(const HugeAllocator<U>&) {}
+  static size_t mapped_size(size_t bytes) { return (bytes + 2 * kHuge - 1) / kHuge * kHuge; }
   T* allocate(size_t n) {
     const size_t bytes = n * sizeof(T);
-    void* p = nullptr;
     if (bytes >= kHuge) {
-      p = std::aligned_alloc(kHuge, (bytes + kHuge - 1) / kHuge * kHuge);
-      if (p) ::madvise(p, (bytes + kHuge - 1) / kHuge * kHuge, MADV_HUGEPAGE);
-    } else {
-      p = std::malloc(bytes ? bytes : 1);
+      // over-map by one huge page and align inside; the head and tail are unmapped at once
+      const size_t len = mapped_size(bytes);
+      void* m = ::mmap(nullptr, len, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+      if (m == MAP_FAILED) throw std::bad_alloc();
+      const uintptr_t a = (reinterpret_cast<uintptr_t>(m) + kHuge - 1) & ~(uintptr_t(kHuge) - 1);
+      const size_t head = a - reinterpret_cast<uintptr_t>(m);
+      const size_t body = (bytes + kHuge - 1) / kHuge * kHuge;
+      if (head) ::munmap(m, head);
+      if (len - head - body) ::munmap(reinterpret_cast<void*>(a + body), len - head - body);
+      ::madvise(reinterpret_cast<void*>(a), body, MADV_HUGEPAGE);
+      return reinterpret_cast<T*>(a);
     }
+    void* p = std::malloc(bytes ? bytes : 1);
     if (!p) throw std::bad_alloc();
     return static_cast<T*>(p);
   }
-  void deallocate(T* p, size_t) { std::free(p); }
+  void deallocate(T* p, size_t n) {
+    const size_t bytes = n * sizeof(T);
+    if (bytes >= kHuge)
+      ::munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
+    else
+      std::free(p);
+  }
   template <class U>
   bool operator==(const HugeAllocator<U>&) const {
     return true;

@@ -9,6 +9,8 @@
 
 #include <tbb/parallel_for.h>
 
+#include <malloc.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
@@ -693,6 +695,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     }
     SimplifyPass ps = chunk_pass(mesh, sel, opt, goal, res, p);
     res.passes.push_back(ps);
+    malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
     const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);
     if (met || mesh.n_chunks() <= 1 || (pass > 0 && ps.faces_after >= ps.faces_before)) break;
   }

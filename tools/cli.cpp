@@ -349,7 +349,10 @@ int cmd_simplify(int argc, char** argv) {
   if (is_store_dir(in)) {
     clone_store(in, out);
     try {
-      ChunkedMesh m = ChunkedMesh::open(out, memory_option(a));
+      // The chunk cache gets 60% of the budget; the rest is the working memory of the chunks
+      // being simplified and the regrouping waves.
+      const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
+      ChunkedMesh m = ChunkedMesh::open(out, budget / 10 * 6);
       r = simplify(m, nullptr, o);
       m.commit();
     } catch (...) {
