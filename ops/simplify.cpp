@@ -650,8 +650,8 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
 SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt) {
   const auto t0 = Clock::now();
   check_options(opt);
-  auto ix = mesh.seam_index();
-  if (movable) {
+  if (movable) {  // (the seam index only for this check: on a big store it is not small)
+    auto ix = mesh.seam_index();
     if (movable->kind() != ElementKind::Vertex)
       throw InvalidArgument("simplify: the selection must be a VertexSelection");
     if (movable->bits().chunk_sizes() != ix->layout(ElementKind::Vertex))
