@@ -19,6 +19,7 @@
 #include "ops/delete_elements.h"
 #include "ops/select.h"
 #include "ops/select_convert.h"
+#include "ops_test_util.h"
 
 namespace fs = std::filesystem;
 using namespace meshpipe;
@@ -26,11 +27,10 @@ using namespace meshpipe;
 namespace {
 
 std::string tmp(const std::string& name) {
-  return (fs::temp_directory_path() / ("mp_sel_" + std::to_string(::getpid()) + "_" + name))
-      .string();
+  return test::temp_path("sel", name);
 }
 std::string bunny() {
-  return std::string(MESHPIPE_SHARED_DATA) + "/bunny.obj";
+  return test::bunny_path();
 }
 std::string import_store(const std::string& in, const std::string& name, uint32_t chunk_faces) {
   std::string store = tmp(name);

@@ -16,6 +16,7 @@
 #include "ooc/store.h"
 #include "ops/compare.h"
 #include "ops/simplify.h"
+#include "ops_test_util.h"
 #include "tools/synth.h"
 
 namespace fs = std::filesystem;
@@ -24,11 +25,10 @@ using namespace meshpipe;
 namespace {
 
 std::string tmp(const std::string& name) {
-  return (fs::temp_directory_path() / ("mp_simp_" + std::to_string(::getpid()) + "_" + name))
-      .string();
+  return test::temp_path("simp", name);
 }
 std::string bunny() {
-  return std::string(MESHPIPE_SHARED_DATA) + "/bunny.obj";
+  return test::bunny_path();
 }
 
 HalfedgeMesh grid(int n, double size = 1.0) {
@@ -283,8 +283,7 @@ TEST(Simplify, LargeMeshesUseThePartsPathAndStayClosed) {
   EXPECT_TRUE(m.check_topology().ok());
   CompareOptions co;
   co.samples = 200000;
-  CompareResult c =
-      compare_meshes(ChunkedMesh::from_mesh(original), ChunkedMesh::from_mesh(m), co);
+  CompareResult c = compare_meshes(ChunkedMesh::from_mesh(original), ChunkedMesh::from_mesh(m), co);
   EXPECT_LT(c.symmetric.max, 0.01 * c.diagonal) << to_text(c);
   fs::remove(ply);
 }
