@@ -4,8 +4,16 @@ set -euo pipefail
 BUILD=${1:-build}
 for b in "$BUILD"/bench/bench_*; do
   [ -x "$b" ] || continue
+  case "$(basename "$b")" in
+    bench_simplify) continue ;;  # not Google Benchmark: run below with its sizes
+  esac
   echo "== $(basename "$b")"
   "$b" --benchmark_counters_tabular=true
 done
+echo "== simplification against meshoptimizer (bench_simplify)"
+"$BUILD/bench/bench_simplify" ${MESHPIPE_SIMPLIFY_SIZES:-bunny 1M 4M 16M}
+echo "== selections on a store (bench/bench_select.py)"
+/usr/bin/python3 "$(dirname "$0")/bench_select.py" --faces "${MESHPIPE_SELECT_FACES:-50M}" \
+  --build "$BUILD"
 echo "== store import/export (bench/bench_store.sh)"
 bash "$(dirname "$0")/bench_store.sh" "$BUILD" ${MESHPIPE_BENCH_SIZES:-10M 50M 200M}
