@@ -268,12 +268,13 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   L.target_faces = target_faces(opt, s.tris.size(), mesh.n_vertices());
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   // Large meshes: the first part of the work on every core (guards that keep original data,
-  // the Hausdorff samples and normal cones, need one run from the start: serial then).
+  // the Hausdorff samples and normal cones, need one run from the start: serial then; below 5%
+  // serial too, where the last collapses decide the max error and the cuts would constrain them).
   uint64_t pre_collapses = 0;
   double pre_error = 0;
   const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
   const double frac = s.tris.empty() ? 1.0 : double(L.target_faces) / double(s.tris.size());
-  if (hw > 1 && s.tris.size() >= 200000 && frac < 0.5 && opt.hausdorff_error == 0 &&
+  if (hw > 1 && s.tris.size() >= 200000 && frac < 0.5 && frac >= 0.05 && opt.hausdorff_error == 0 &&
       opt.normal_deviation == 0) {
     presimplify(s, locked, L, 2 * frac, 2 * hw, pre_collapses, pre_error);
     if (opt.progress && !opt.progress(0.5)) throw Cancelled();

@@ -87,7 +87,7 @@ struct Cone {
   }
 };
 
-constexpr double kBoundaryWeight = 100.0;
+constexpr double kBoundaryWeight = 10.0;
 
 /// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
 /// octave wide, about 2%): push and pop in O(1) amortized. Within a bucket the order is
