@@ -372,15 +372,10 @@ void rematch(ChunkedMesh& mesh) {
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
   std::vector<SeamRecords> records(L);
   // Seam vertices are locked, so the vertices that may be shared are those with seam ids:
-  // every global id seen in two chunks before. Collect from the chunks' current tables' ids.
-  std::vector<std::vector<uint64_t>> seam_ids(L);
+  // every global id the chunk's current table lists (one pass: each chunk needs only its own).
   mesh.for_each_chunk([&](const Chunk& ch) {
-    std::vector<uint64_t>& v = seam_ids[ch.id];
-    v = ch.seams.vertex_global;
-    std::sort(v.begin(), v.end());
-  });
-  mesh.for_each_chunk([&](const Chunk& ch) {
-    const auto& ids = seam_ids[ch.id];
+    std::vector<uint64_t> ids = ch.seams.vertex_global;
+    std::sort(ids.begin(), ids.end());
     records[ch.id] = collect_seam_records(ch, [&](uint32_t l) {
       return std::binary_search(ids.begin(), ids.end(), ch.global_ids[l]);
     });
