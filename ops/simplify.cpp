@@ -20,8 +20,6 @@
 #include <functional>
 #include <map>
 #include <mutex>
-#include <numeric>
-#include <thread>
 #include <unordered_map>
 
 #include "ooc/chunked_mesh.h"
@@ -152,99 +150,6 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
   return m;
 }
 
-/// Parallel first half of an in-memory simplification: the triangles are cut into spatial parts
-/// (a median kd split of their centroids), each part simplified on its own thread with the
-/// vertices it shares with other parts locked, down to `part_goal_frac` of its faces; the
-/// survivors are written back into `s` (points moved, dead triangles removed). The serial run
-/// that follows finishes on a mesh a few times smaller, with every part joined again.
-void presimplify(Soup& s, const std::vector<uint8_t>& locked, const qem::Limits& L,
-                 double part_goal_frac, unsigned parts, uint64_t& collapses, double& max_error) {
-  const size_t nt = s.tris.size();
-  std::vector<Vec3> cen(nt);
-  for (size_t t = 0; t < nt; ++t)
-    cen[t] = (s.points[s.tris[t][0]] + s.points[s.tris[t][1]] + s.points[s.tris[t][2]]) / 3.0;
-  std::vector<uint32_t> order(nt);
-  std::iota(order.begin(), order.end(), 0u);
-  std::vector<std::pair<size_t, size_t>> ranges{{0, nt}};
-  while (ranges.size() < parts) {
-    std::vector<std::pair<size_t, size_t>> next;
-    for (auto [a, b] : ranges) {
-      BBox box;
-      for (size_t i = a; i < b; ++i) box.add(cen[order[i]]);
-      int axis = 0;
-      const Vec3 ext = box.max - box.min;
-      if (ext.y() > ext[axis]) axis = 1;
-      if (ext.z() > ext[axis]) axis = 2;
-      const size_t mid = (a + b) / 2;
-      std::nth_element(order.begin() + a, order.begin() + mid, order.begin() + b,
-                       [&](uint32_t x, uint32_t y) { return cen[x][axis] < cen[y][axis]; });
-      next.push_back({a, mid});
-      next.push_back({mid, b});
-    }
-    ranges = std::move(next);
-  }
-  // part of each triangle; vertices used by several parts are cut vertices
-  std::vector<uint32_t> part_of(s.points.size(), ~0u);
-  std::vector<uint8_t> cut(s.points.size(), 0);
-  for (uint32_t p = 0; p < ranges.size(); ++p)
-    for (size_t i = ranges[p].first; i < ranges[p].second; ++i)
-      for (uint32_t v : s.tris[order[i]]) {
-        if (part_of[v] == ~0u)
-          part_of[v] = p;
-        else if (part_of[v] != p)
-          cut[v] = 1;
-      }
-  std::vector<std::vector<uint32_t>> alive_tris(ranges.size());
-  std::vector<std::vector<std::array<uint32_t, 3>>> new_tris(ranges.size());
-  std::atomic<uint64_t> n_collapses{0};
-  std::mutex mu;
-  tbb::parallel_for(size_t(0), ranges.size(), [&](size_t p) {
-    // local soup of the part
-    std::unordered_map<uint32_t, uint32_t> local;
-    std::vector<uint32_t> global;
-    std::vector<Vec3> pts;
-    std::vector<std::array<uint32_t, 3>> tris;
-    std::vector<uint8_t> lock;
-    auto id = [&](uint32_t v) {
-      auto [it, fresh] = local.emplace(v, uint32_t(global.size()));
-      if (fresh) {
-        global.push_back(v);
-        pts.push_back(s.points[v]);
-        lock.push_back(cut[v] ? 2 : locked[v]);
-      }
-      return it->second;
-    };
-    const auto [a, b] = ranges[p];
-    for (size_t i = a; i < b; ++i) {
-      const auto& t = s.tris[order[i]];
-      tris.push_back({id(t[0]), id(t[1]), id(t[2])});
-    }
-    qem::Limits pl = L;
-    pl.target_faces = uint64_t(double(b - a) * part_goal_frac);
-    qem::Output o = qem::simplify(pts, tris, lock, pl, false);
-    n_collapses += o.collapses;
-    for (size_t k = 0; k < global.size(); ++k)
-      if (!cut[global[k]]) s.points[global[k]] = pts[k];  // each uncut vertex has one part
-    for (size_t k = 0; k < tris.size(); ++k)
-      if (o.face_alive[k]) {
-        alive_tris[p].push_back(order[a + k]);
-        new_tris[p].push_back({global[tris[k][0]], global[tris[k][1]], global[tris[k][2]]});
-      }
-    std::lock_guard<std::mutex> l(mu);
-    max_error = std::max(max_error, o.max_error);
-  });
-  collapses += n_collapses;
-  std::vector<std::array<uint32_t, 3>> tris;
-  std::vector<uint32_t> source;
-  for (size_t p = 0; p < ranges.size(); ++p)
-    for (size_t k = 0; k < new_tris[p].size(); ++k) {
-      tris.push_back(new_tris[p][k]);
-      source.push_back(s.source[alive_tris[p][k]]);
-    }
-  s.tris = std::move(tris);
-  s.source = std::move(source);
-}
-
 }  // namespace
 
 SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
@@ -267,18 +172,6 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   qem::Limits L = limits_of(opt);
   L.target_faces = target_faces(opt, s.tris.size(), mesh.n_vertices());
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
-  // Large meshes: the first part of the work on every core (guards that keep original data,
-  // the Hausdorff samples and normal cones, need one run from the start: serial then; below 5%
-  // serial too, where the last collapses decide the max error and the cuts would constrain them).
-  uint64_t pre_collapses = 0;
-  double pre_error = 0;
-  const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  const double frac = s.tris.empty() ? 1.0 : double(L.target_faces) / double(s.tris.size());
-  if (hw > 1 && s.tris.size() >= 200000 && frac < 0.5 && frac >= 0.05 && opt.hausdorff_error == 0 &&
-      opt.normal_deviation == 0) {
-    presimplify(s, locked, L, 2 * frac, 2 * hw, pre_collapses, pre_error);
-    if (opt.progress && !opt.progress(0.5)) throw Cancelled();
-  }
   bool cancelled = false;
   const uint64_t start_faces = s.tris.size();
   uint64_t polls = 0;
@@ -295,8 +188,8 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   mesh = rebuild(mesh, s, out, {}, nullptr, &br);
   res.faces_after = mesh.n_faces();
   res.vertices_after = mesh.n_vertices();
-  res.collapses = out.collapses + pre_collapses;
-  res.max_error = std::max(out.max_error, pre_error);
+  res.collapses = out.collapses;
+  res.max_error = out.max_error;
   res.seconds = since(t0);
   SimplifyPass p;
   p.chunks = 1;

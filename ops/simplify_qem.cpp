@@ -9,10 +9,10 @@
 #include "core/geometry.h"
 #include "core/huge_alloc.h"
 
-#include <tbb/parallel_sort.h>
-#include <Eigen/Dense>
+#include <tbb/parallel_for.h>
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <queue>
 #include <tuple>
 
@@ -47,18 +47,44 @@ struct Quadric {
     return a[0] * x * x + 2 * a[1] * x * y + 2 * a[2] * x * z + 2 * a[3] * x + a[4] * y * y +
            2 * a[5] * y * z + 2 * a[6] * y + a[7] * z * z + 2 * a[8] * z + a[9];
   }
-  /// The minimizer, if the system is well conditioned.
+  /// The minimizer, if the system is well conditioned: a 3x3 LDL^T with symmetric (largest
+  /// diagonal first) pivoting, rejecting indefinite and nearly singular systems (flat or
+  /// straight neighbourhoods: the caller uses the endpoints then).
   bool optimum(Vec3& out) const {
-    Eigen::Matrix3d A;
-    A << a[0], a[1], a[2], a[1], a[4], a[5], a[2], a[5], a[7];
-    const Eigen::Vector3d b(-a[3], -a[6], -a[8]);
-    Eigen::LDLT<Eigen::Matrix3d> ldlt(A);
-    if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) return false;
-    // reject nearly singular systems (flat or straight neighbourhoods): use the endpoints
-    const Eigen::Vector3d d = ldlt.vectorD().cwiseAbs();
-    if (d.minCoeff() <= 1e-10 * std::max(1e-300, d.maxCoeff())) return false;
-    out = ldlt.solve(b);
-    return out.allFinite();
+    double A[3][3] = {{a[0], a[1], a[2]}, {a[1], a[4], a[5]}, {a[2], a[5], a[7]}};
+    double b[3] = {-a[3], -a[6], -a[8]};
+    int perm[3] = {0, 1, 2};
+    double d[3];
+    for (int k = 0; k < 3; ++k) {
+      int m = k;
+      for (int i = k + 1; i < 3; ++i)
+        if (A[i][i] > A[m][m]) m = i;
+      if (m != k) {
+        std::swap(A[k], A[m]);
+        for (auto& row : A) std::swap(row[k], row[m]);
+        std::swap(b[k], b[m]);
+        std::swap(perm[k], perm[m]);
+      }
+      const double piv = A[k][k];
+      if (!(piv > 0)) return false;
+      d[k] = piv;
+      for (int i = k + 1; i < 3; ++i) {
+        const double f = A[i][k] / piv;
+        for (int j = k; j < 3; ++j) A[i][j] -= f * A[k][j];
+        b[i] -= f * b[k];
+      }
+    }
+    if (std::min({d[0], d[1], d[2]}) <= 1e-10 * std::max({d[0], d[1], d[2]})) return false;
+    double x[3];
+    for (int k = 2; k >= 0; --k) {
+      double r = b[k];
+      for (int j = k + 1; j < 3; ++j) r -= A[k][j] * x[j];
+      x[k] = r / A[k][k];
+    }
+    double o[3];
+    for (int k = 0; k < 3; ++k) o[perm[k]] = x[k];
+    out = Vec3(o[0], o[1], o[2]);
+    return std::isfinite(o[0]) && std::isfinite(o[1]) && std::isfinite(o[2]);
   }
 };
 
@@ -99,9 +125,10 @@ class BucketQueue {
   BucketQueue() : buckets_(kPerOctave * kOctaves + 1) {}
   static size_t bucket(double cost) {
     if (!(cost > 0)) return 0;
-    int e;
-    const double m = std::frexp(cost, &e);  // cost = m * 2^e, m in [0.5, 1)
-    const double x = (double(e) - 1 + std::log2(2 * m) + kOctaves / 2) * kPerOctave;
+    // the exponent and the top 5 bits of the mantissa: 32 buckets per octave, monotone
+    uint64_t bits;
+    std::memcpy(&bits, &cost, sizeof bits);
+    const int64_t x = int64_t(bits >> 47) - ((int64_t(1023) - kOctaves / 2) << 5);
     if (x < 1) return 1;
     return std::min<size_t>(size_t(x), size_t(kPerOctave) * kOctaves);
   }
@@ -126,6 +153,19 @@ class BucketQueue {
   size_t lowest_ = 0, size_ = 0;
 };
 
+/// Batched passes: below this many triangles the engine runs strictly greedy from the start.
+constexpr size_t kBatchMinTriangles = 20000;
+/// Batched passes hand over to the strictly greedy queue this many faces above the target (or
+/// at twice the target, if less): the last collapses decide the largest error, they are made
+/// in exact order.
+constexpr uint64_t kGreedyTailFaces = 20000;
+/// Spatial parts of a batched pass (fixed, so that the result does not depend on the threads),
+/// above this many vertices.
+constexpr uint32_t kParts = 8;
+constexpr size_t kPartMinVertices = 50000;
+/// A batched pass considers at most this fraction of its candidates (cheapest first).
+constexpr double kBatchFraction = 0.5;
+
 class Engine {
  public:
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
@@ -139,9 +179,9 @@ class Engine {
     mark_.assign(nv_, 0);
     vert_alive_.assign(nv_, 0);
     stamp_.assign(nv_, 0);
-    vtris_.resize(nv_);
-    for (uint32_t t = 0; t < nt_; ++t)
-      for (uint32_t v : T_[t]) vtris_[v].push_back(t), vert_alive_[v] = 1;
+    touched_.assign(nv_, 0);
+    build_lists();
+    for (uint32_t v = 0; v < nv_; ++v) vert_alive_[v] = vt_off_[v + 1] > vt_off_[v];
     faces_ = nt_;
     classify_edges();
     build_quadrics();
@@ -152,51 +192,30 @@ class Engine {
     }
     if (L_.hausdorff > 0) {
       samples_.resize(nt_);
-      for (uint32_t v = 0; v < nv_; ++v)
-        if (!vtris_[v].empty()) samples_[vtris_[v][0]].push_back(P_[v]);
+      for (uint32_t v = 0; v < nv_; ++v) {
+        const Span ts = tris_of(v);
+        if (ts.b != ts.e) samples_[*ts.b].push_back(P_[v]);
+      }
     }
   }
 
   Output run(bool record, const std::function<bool()>& cancelled) {
-    return run_greedy(record, cancelled);
-  }
-
-  /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
-  Output run_greedy(bool record, const std::function<bool()>& cancelled) {
-    {  // every edge once, heapified in one go
-      HugeVector<Item> items;
-      items.reserve(edges_.size());
-      Cand c;
-      for (uint64_t k : edges_)
-        if (evaluate(uint32_t(k >> 32), uint32_t(k), c))
-          items.push_back(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
-      HugeVector<uint64_t>().swap(edges_);
-      for (const Item& it : items) heap_.push(it);
-    }
     Output out;
-    uint64_t since_poll = 0, since_sample = 0;
-    const uint64_t sample_every = std::max<uint64_t>(1, nt_ / 512);
-    while (!heap_.empty() && faces_ > L_.target_faces) {
-      if (cancelled && ++since_poll >= 4096) {
-        since_poll = 0;
-        if (cancelled()) break;
-      }
-      const Item it = heap_.pop();
-      if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
-          stamp_[it.v] != it.sv)
-        continue;
-      Cand c;
-      if (!evaluate(it.u, it.v, c)) continue;
-      if (L_.max_error > 0 && c.error > L_.max_error) break;
-      if (!collapse_ok(c.u, c.v, c.p)) continue;
-      do_collapse(c.u, c.v, c.p);
-      ++out.collapses;
-      out.max_error = std::max(out.max_error, c.error);
-      if (record && ++since_sample >= sample_every) {
-        since_sample = 0;
-        out.curve.error.push_back(out.max_error);
-        out.curve.faces.push_back(faces_);
-      }
+    record_ = record;
+    sample_every_ = std::max<uint64_t>(1, nt_ / 512);
+    // Batched passes where the guards keep no per-face data (cones, samples need the
+    // greedy's lists): the bulk of the collapses, cheapest first, without a queue.
+    const bool batch =
+        nt_ >= kBatchMinTriangles && L_.hausdorff == 0 && L_.normal_deviation_deg == 0;
+    bool go_on = true;
+    if (batch) {
+      const uint64_t stop = L_.target_faces + std::min<uint64_t>(L_.target_faces, kGreedyTailFaces);
+      make_parts();
+      go_on = run_batched(out, stop, cancelled);
+    }
+    if (go_on && faces_ > L_.target_faces) {
+      to_greedy_lists();
+      run_greedy(out, cancelled);
     }
     if (record) {
       out.curve.error.push_back(out.max_error);
@@ -215,12 +234,56 @@ class Engine {
     uint32_t u = 0, v = 0;
     Vec3 p;
   };
-  /// A heap entry (small: the placement is computed again when it comes out on top).
+  /// A queue entry (small: the placement is computed again when it comes out on top).
   struct Item {
     double cost;
     uint32_t u, v, su, sv;
-    bool operator<(const Item& o) const { return cost > o.cost; }  // min-heap
   };
+  /// A batched pass's candidate: the collapse as evaluate() found it (still exact when it is
+  /// applied: its vertices are untouched then), its queue bucket.
+  struct BItem {
+    double cost, error;
+    uint32_t u, v, bucket;
+    Vec3 p;
+  };
+  struct Span {
+    const uint32_t *b, *e;
+    const uint32_t* begin() const { return b; }
+    const uint32_t* end() const { return e; }
+  };
+
+  /// The triangles of w (dead ones included: check tri_alive_): the compact lists of the
+  /// batched passes, or the greedy's growing lists.
+  Span tris_of(uint32_t w) const {
+    if (greedy_) return {vtris_[w].data(), vtris_[w].data() + vtris_[w].size()};
+    return {vt_.data() + vt_off_[w], vt_.data() + vt_off_[w + 1]};
+  }
+
+  /// Compact vertex -> live triangle lists (counting sort).
+  void build_lists() {
+    vt_off_.assign(nv_ + 1, 0);
+    for (uint32_t t = 0; t < nt_; ++t)
+      if (tri_alive_[t])
+        for (uint32_t v : T_[t]) ++vt_off_[v + 1];
+    for (size_t v = 0; v < nv_; ++v) vt_off_[v + 1] += vt_off_[v];
+    vt_.resize(vt_off_[nv_]);
+    fill_.assign(vt_off_.begin(), vt_off_.end() - 1);
+    for (uint32_t t = 0; t < nt_; ++t)
+      if (tri_alive_[t])
+        for (uint32_t v : T_[t]) vt_[fill_[v]++] = t;
+  }
+
+  /// Switch to per-vertex growing lists of the live triangles, for the greedy queue.
+  void to_greedy_lists() {
+    build_lists();
+    vtris_.assign(nv_, {});
+    for (uint32_t v = 0; v < nv_; ++v)
+      if (vt_off_[v + 1] > vt_off_[v])
+        vtris_[v].assign(vt_.begin() + vt_off_[v], vt_.begin() + vt_off_[v + 1]);
+    HugeVector<uint32_t>().swap(vt_);
+    HugeVector<uint32_t>().swap(fill_);
+    greedy_ = true;
+  }
 
   Vec3 normal(uint32_t t) const {
     const auto& x = T_[t];
@@ -233,27 +296,28 @@ class Engine {
     return a < b ? (uint64_t(a) << 32 | b) : (uint64_t(b) << 32 | a);
   }
 
+  /// Live triangles having both a and b.
+  int shared_triangles(uint32_t a, uint32_t b) const {
+    int n = 0;
+    for (uint32_t t : tris_of(a))
+      if (tri_alive_[t] && has(t, b)) ++n;
+    return n;
+  }
+
   /// Edge use counts: boundary (1) and non-manifold (>2) edges lock or constrain vertices.
   void classify_edges() {
-    HugeVector<std::pair<uint64_t, uint32_t>> e;  // key, triangle*3+k
-    e.reserve(3 * nt_);
-    for (uint32_t t = 0; t < nt_; ++t)
-      for (int k = 0; k < 3; ++k) e.emplace_back(key(T_[t][k], T_[t][(k + 1) % 3]), t * 3 + k);
-    tbb::parallel_sort(e.begin(), e.end());
     boundary_.assign(nv_, 0);
-    for (size_t i = 0; i < e.size();) {
-      size_t j = i;
-      while (j < e.size() && e[j].first == e[i].first) ++j;
-      const uint32_t a = uint32_t(e[i].first >> 32), b = uint32_t(e[i].first);
-      edges_.push_back(e[i].first);
-      if (j - i == 1) {
-        boundary_[a] = boundary_[b] = 1;
-        boundary_edges_.push_back(e[i]);
-      } else if (j - i > 2) {
-        locked_[a] = locked_[b] = 1;
+    for (uint32_t t = 0; t < nt_; ++t)
+      for (int k = 0; k < 3; ++k) {
+        const uint32_t a = T_[t][k], b = T_[t][(k + 1) % 3];
+        const int n = shared_triangles(a, b);
+        if (n == 1) {
+          boundary_[a] = boundary_[b] = 1;
+          boundary_edges_.emplace_back(key(a, b), t * 3 + k);
+        } else if (n > 2) {
+          locked_[a] = locked_[b] = 1;
+        }
       }
-      i = j;
-    }
     std::sort(boundary_edges_.begin(), boundary_edges_.end());
   }
 
@@ -265,10 +329,7 @@ class Engine {
                                std::make_pair(k, uint32_t(0)));
     if (it != boundary_edges_.end() && it->first == k) return true;
     // boundary edges made by collapses along the boundary: count live triangles on the edge
-    int n = 0;
-    for (uint32_t t : vtris_[a])
-      if (tri_alive_[t] && has(t, b)) ++n;
-    return n == 1;
+    return shared_triangles(a, b) == 1;
   }
 
   bool has(uint32_t t, uint32_t v) const { return T_[t][0] == v || T_[t][1] == v || T_[t][2] == v; }
@@ -298,8 +359,264 @@ class Engine {
     }
   }
 
-  double error_of(const Quadric& q, const Vec3& p) const {
-    return q.w > 0 ? std::sqrt(std::max(0.0, q.eval(p)) / q.w) : 0.0;
+  /// Count a collapse done (and sample the error curve).
+  void note_collapse(Output& out, const Cand& c) {
+    ++out.collapses;
+    out.max_error = std::max(out.max_error, c.error);
+    if (record_ && ++since_sample_ >= sample_every_) {
+      since_sample_ = 0;
+      out.curve.error.push_back(out.max_error);
+      out.curve.faces.push_back(faces_);
+    }
+  }
+
+  /// Batched passes: every edge's collapse costed (in parallel), the cheapest fraction sorted
+  /// (log buckets, as the queue) and done in that order, skipping those whose vertices an
+  /// earlier collapse of the pass touched (their costs are stale: the next pass has them). The
+  /// checks run on the live mesh, so every collapse is as valid as a greedy one; only the
+  /// order differs, within a pass. Returns false if stopped (error limit or cancelled).
+  bool run_batched(Output& out, uint64_t stop_faces, const std::function<bool()>& cancelled) {
+    constexpr uint32_t kBlock = 4096;
+    std::vector<std::vector<BItem>> blocks;
+    std::vector<uint32_t> hist;
+    std::vector<BItem> order;
+    for (uint32_t pass = 1; faces_ > stop_faces; ++pass) {
+      if (cancelled && cancelled()) return false;
+      if (pass > 1) build_lists();
+      // Candidates: in the first pass every edge once (from its lower vertex); later, those
+      // of the last pass whose vertices it did not touch (still exact), and the edges around
+      // the vertices it touched, evaluated again (an edge of two, from the lower one).
+      const uint32_t nb = uint32_t((nv_ + kBlock - 1) / kBlock);
+      blocks.resize(nb);
+      const uint32_t last_pass = pass - 1;
+      tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
+        std::vector<BItem>& out_b = blocks[blk];
+        if (pass == 1)
+          out_b.clear();
+        else
+          out_b.erase(std::remove_if(out_b.begin(), out_b.end(),
+                                     [&](const BItem& it) {
+                                       return touched_[it.u] == last_pass ||
+                                              touched_[it.v] == last_pass;
+                                     }),
+                      out_b.end());
+        std::vector<uint32_t> nbr;
+        const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
+        for (uint32_t a = blk * kBlock; a < end; ++a) {
+          if (!vert_alive_[a] || (pass > 1 && touched_[a] != last_pass)) continue;
+          nbr.clear();
+          for (uint32_t t : tris_of(a))
+            if (tri_alive_[t])
+              for (uint32_t x : T_[t])
+                if (pass == 1 ? x > a : (x != a && (touched_[x] != last_pass || x > a)))
+                  nbr.push_back(x);
+          std::sort(nbr.begin(), nbr.end());
+          nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
+          Cand c;
+          for (uint32_t x : nbr)
+            if (evaluate(a, x, c))
+              out_b.push_back(BItem{c.cost, c.error, c.u, c.v,
+                                    uint32_t(BucketQueue<Item>::bucket(c.cost)), c.p});
+        }
+      });
+      size_t n = 0;
+      for (const auto& b : blocks) n += b.size();
+      if (n == 0) return true;
+      // the cheapest: at most a fraction of the candidates, at most what the goal needs
+      const uint64_t goal_collapses = (faces_ - stop_faces + 1) / 2;
+      const size_t k =
+          std::max<size_t>(1, std::min<size_t>(goal_collapses, size_t(kBatchFraction * double(n))));
+      constexpr size_t kBuckets = BucketQueue<Item>::kPerOctave * BucketQueue<Item>::kOctaves + 1;
+      hist.assign(kBuckets + 1, 0);
+      for (const auto& b : blocks)
+        for (const BItem& it : b) ++hist[it.bucket + 1];
+      size_t last = 0, cum = 0;
+      while (last < kBuckets && cum + hist[last + 1] < k) cum += hist[++last];
+      // counting sort of the buckets up to `last` (stable: deterministic)
+      for (size_t i = 1; i <= last + 1; ++i) hist[i] += hist[i - 1];
+      order.resize(hist[last + 1]);
+      for (const auto& b : blocks)
+        for (const BItem& it : b)
+          if (it.bucket <= last) order[hist[it.bucket]++] = it;
+      // At most what cannot overshoot the stop (a collapse removes at most two faces), and up
+      // to the first over the error limit: the pass then does not depend on the order the
+      // parts are applied in.
+      bool stop_after = false;
+      order.resize(
+          std::min<size_t>(order.size(), std::max<uint64_t>(1, (faces_ - stop_faces) / 2)));
+      if (L_.max_error > 0)
+        for (size_t i = 0; i < order.size(); ++i)
+          if (order[i].error > L_.max_error) {
+            order.resize(i);
+            stop_after = true;
+            break;
+          }
+      // apply in order: in spatial parts on every core, each doing the collapses whose
+      // neighbourhood lies in the part (so parts never touch the same data and the result
+      // is the same whatever the threads), then the rest, in order
+      const uint64_t done = apply_batch(order, pass, out);
+      if (stop_after) return false;
+      if (done == 0) return true;  // the greedy queue finds what is left, if anything
+    }
+    return true;
+  }
+
+  /// Spatial parts of the vertices for parallel batches (a median kd split of the positions).
+  void make_parts() {
+    part_.assign(nv_, 0);
+    if (nv_ < kPartMinVertices) return;
+    std::vector<uint32_t> ids;
+    ids.reserve(nv_);
+    for (uint32_t v = 0; v < nv_; ++v)
+      if (vert_alive_[v]) ids.push_back(v);
+    std::vector<std::pair<size_t, size_t>> ranges{{0, ids.size()}};
+    while (ranges.size() < kParts) {
+      std::vector<std::pair<size_t, size_t>> next;
+      for (auto [a, b] : ranges) {
+        BBox box;
+        for (size_t i = a; i < b; ++i) box.add(P_[ids[i]]);
+        int axis = 0;
+        const Vec3 ext = box.max - box.min;
+        if (ext.y() > ext[axis]) axis = 1;
+        if (ext.z() > ext[axis]) axis = 2;
+        const size_t mid = (a + b) / 2;
+        std::nth_element(ids.begin() + a, ids.begin() + mid, ids.begin() + b,
+                         [&](uint32_t x, uint32_t y) { return P_[x][axis] < P_[y][axis]; });
+        next.push_back({a, mid});
+        next.push_back({mid, b});
+      }
+      ranges = std::move(next);
+    }
+    for (uint8_t q = 0; q < ranges.size(); ++q)
+      for (size_t i = ranges[q].first; i < ranges[q].second; ++i) part_[ids[i]] = q;
+    parts_ = uint32_t(ranges.size());
+  }
+
+  /// Every live triangle around u and v has all its vertices in part q.
+  bool within(uint32_t u, uint32_t v, uint8_t q) const {
+    for (uint32_t w : {u, v})
+      for (uint32_t t : tris_of(w))
+        if (tri_alive_[t])
+          for (uint32_t x : T_[t])
+            if (part_[x] != q) return false;
+    return true;
+  }
+
+  /// Try one candidate of a batch; the faces it removed (0: not done).
+  uint32_t try_item(const BItem& it, uint32_t pass, uint32_t& epoch) {
+    if (touched_[it.u] == pass || touched_[it.v] == pass) return 0;
+    if (!vert_alive_[it.u] || !vert_alive_[it.v]) return 0;
+    if (!collapse_ok(it.u, it.v, it.p, epoch)) return 0;
+    touched_[it.u] = touched_[it.v] = pass;
+    return collapse_batched(it.u, it.v, it.p);
+  }
+
+  /// Apply a batch (see run_batched); the collapses done.
+  uint64_t apply_batch(const std::vector<BItem>& order, uint32_t pass, Output& out) {
+    // what each collapse did, in batch order: (index, faces removed)
+    std::vector<std::vector<std::pair<uint32_t, uint32_t>>> done(parts_ + 1);
+    if (parts_ > 1) {
+      if (uint64_t(epoch_) + 2 * order.size() + 16 >= 0xfffffff0u) {
+        std::fill(mark_.begin(), mark_.end(), 0);
+        epoch_ = 0;
+      }
+      std::vector<std::vector<uint32_t>> deferred(parts_);
+      std::vector<uint32_t> epochs(parts_, epoch_);
+      tbb::parallel_for(uint32_t(0), parts_, [&](uint32_t q) {
+        for (uint32_t i = 0; i < order.size(); ++i) {
+          const BItem& it = order[i];
+          const uint8_t pu = part_[it.u], pv = part_[it.v];
+          if (pu != q) continue;
+          if (pv == q && (touched_[it.u] == pass || touched_[it.v] == pass)) continue;
+          if (pv != q || !within(it.u, it.v, uint8_t(q))) {
+            deferred[q].push_back(i);
+            continue;
+          }
+          if (const uint32_t r = try_item(it, pass, epochs[q])) done[q].emplace_back(i, r);
+        }
+      });
+      epoch_ = *std::max_element(epochs.begin(), epochs.end());
+      std::vector<uint32_t> rest;
+      for (auto& d : deferred) rest.insert(rest.end(), d.begin(), d.end());
+      std::sort(rest.begin(), rest.end());
+      for (uint32_t i : rest)
+        if (const uint32_t r = try_item(order[i], pass, epoch_)) done[parts_].emplace_back(i, r);
+    } else {
+      for (uint32_t i = 0; i < order.size(); ++i)
+        if (const uint32_t r = try_item(order[i], pass, epoch_)) done[0].emplace_back(i, r);
+    }
+    // count them in batch order (the parts' runs interleaved as one), then the deferred
+    std::vector<std::pair<uint32_t, uint32_t>> all;
+    for (uint32_t q = 0; q < parts_; ++q) all.insert(all.end(), done[q].begin(), done[q].end());
+    std::sort(all.begin(), all.end());
+    all.insert(all.end(), done[parts_].begin(), done[parts_].end());
+    for (auto [i, r] : all) {
+      faces_ -= r;
+      Cand c;
+      c.error = order[i].error;
+      note_collapse(out, c);
+    }
+    return all.size();
+  }
+
+  /// u -> v at p, without list maintenance (batched passes: the lists are rebuilt per pass;
+  /// u's and v's lists are not used again in this pass).
+  uint32_t collapse_batched(uint32_t u, uint32_t v, const Vec3& p) {
+    uint32_t removed = 0;
+    for (uint32_t t : tris_of(u)) {
+      if (!tri_alive_[t]) continue;
+      if (has(t, v)) {
+        tri_alive_[t] = 0;
+        ++removed;
+      } else {
+        for (auto& x : T_[t])
+          if (x == u) x = v;
+      }
+    }
+    vert_alive_[u] = 0;
+    P_[v] = p;
+    Q_[v] += Q_[u];
+    boundary_[v] = boundary_[v] || boundary_[u];
+    ++stamp_[v];
+    return removed;
+  }
+
+  /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
+  void run_greedy(Output& out, const std::function<bool()>& cancelled) {
+    {  // every edge once
+      HugeVector<Item> items;
+      Cand c;
+      std::vector<uint32_t> nbr;
+      for (uint32_t a = 0; a < nv_; ++a) {
+        if (!vert_alive_[a]) continue;
+        nbr.clear();
+        for (uint32_t t : vtris_[a])
+          for (uint32_t x : T_[t])
+            if (x > a) nbr.push_back(x);
+        std::sort(nbr.begin(), nbr.end());
+        nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
+        for (uint32_t x : nbr)
+          if (evaluate(a, x, c)) items.push_back(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
+      }
+      for (const Item& it : items) heap_.push(it);
+    }
+    uint64_t since_poll = 0;
+    while (!heap_.empty() && faces_ > L_.target_faces) {
+      if (cancelled && ++since_poll >= 4096) {
+        since_poll = 0;
+        if (cancelled()) break;
+      }
+      const Item it = heap_.pop();
+      if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
+          stamp_[it.v] != it.sv)
+        continue;
+      Cand c;
+      if (!evaluate(it.u, it.v, c)) continue;
+      if (L_.max_error > 0 && c.error > L_.max_error) break;
+      if (!collapse_ok(c.u, c.v, c.p)) continue;
+      do_collapse(c.u, c.v, c.p);
+      note_collapse(out, c);
+    }
   }
 
   /// Push the best collapse of edge (a, b), if one is allowed.
@@ -347,7 +664,7 @@ class Engine {
       }
     }
     if (!std::isfinite(best.cost)) return false;
-    best.error = error_of(q, best.p);
+    best.error = q.w > 0 ? std::sqrt(std::max(0.0, best.cost) / q.w) : 0.0;
     return true;
   }
 
@@ -359,26 +676,28 @@ class Engine {
   }
 
   /// Link condition, normal flips, and the optional guards, for u -> v at p.
-  bool collapse_ok(uint32_t u, uint32_t v, const Vec3& p) {
+  bool collapse_ok(uint32_t u, uint32_t v, const Vec3& p) { return collapse_ok(u, v, p, epoch_); }
+  /// The same with the caller's epoch counter (parts applied in parallel mark only their own
+  /// vertices: one mark array serves them all).
+  bool collapse_ok(uint32_t u, uint32_t v, const Vec3& p, uint32_t& epoch) {
     // neighbours of u and v, counted with epoch marks (no sorting)
-    if (epoch_ >= 0xfffffff0u) {
+    if (epoch >= 0xfffffff0u) {
       std::fill(mark_.begin(), mark_.end(), 0);
-      epoch_ = 0;
+      epoch = 0;
     }
-    ++epoch_;
-    const uint32_t eu = epoch_;
+    const uint32_t eu = ++epoch;
     int shared = 0;
     size_t n_u = 0, n_v = 0;
-    for (uint32_t t : vtris_[u]) {
+    for (uint32_t t : tris_of(u)) {
       if (!tri_alive_[t]) continue;
       if (has(t, v)) ++shared;
       for (uint32_t x : T_[t])
         if (x != u && mark_[x] != eu) mark_[x] = eu, ++n_u;
     }
     if (shared == 0) return false;
-    const uint32_t ev = ++epoch_;  // second mark: seen from v (and from u, if == eu before)
+    const uint32_t ev = ++epoch;  // second mark: seen from v (and from u, if == eu before)
     int common = 0;
-    for (uint32_t t : vtris_[v]) {
+    for (uint32_t t : tris_of(v)) {
       if (!tri_alive_[t]) continue;
       for (uint32_t x : T_[t]) {
         if (x == v || mark_[x] == ev) continue;
@@ -398,7 +717,7 @@ class Engine {
     double worst_before = 0;
     for (int side = 0; side < 2; ++side) {
       const uint32_t w = side == 0 ? u : v;
-      for (uint32_t t : vtris_[w]) {
+      for (uint32_t t : tris_of(w)) {
         if (!tri_alive_[t] || (side == 0 && has(t, v)) || (side == 1 && has(t, u))) continue;
         const auto& x = T_[t];
         if (side == 0 && seam_[v]) {
@@ -427,7 +746,7 @@ class Engine {
         if (L_.normal_deviation_deg > 0) {
           Cone c = cones_[t];
           c.merge(Cone{n_new / ln, 0});
-          for (uint32_t r : vtris_[u])
+          for (uint32_t r : tris_of(u))
             if (tri_alive_[r] && has(r, v)) c.merge(cones_[r]);
           if (c.angle > dev_rad_) return false;
         }
@@ -443,7 +762,7 @@ class Engine {
     pts_.clear();
     for (int side = 0; side < 2; ++side) {
       const uint32_t w = side == 0 ? u : v;
-      for (uint32_t t : vtris_[w]) {
+      for (uint32_t t : tris_of(w)) {
         if (!tri_alive_[t]) continue;
         if (side == 1 && has(t, u)) continue;  // seen from u already
         pts_.insert(pts_.end(), samples_[t].begin(), samples_[t].end());
@@ -534,16 +853,20 @@ class Engine {
   const Limits L_;
   const size_t nv_, nt_;
   HugeVector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
-  HugeVector<uint32_t> stamp_, mark_;
+  HugeVector<uint32_t> stamp_, mark_, touched_;
   uint32_t epoch_ = 0;
-  std::vector<std::vector<uint32_t>> vtris_;
+  HugeVector<uint32_t> vt_off_, vt_, fill_;   // compact lists (batched passes)
+  std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy)
+  bool greedy_ = false, record_ = false;
+  HugeVector<uint8_t> part_;  // spatial part of each vertex (batched passes)
+  uint32_t parts_ = 1;
+  uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
   std::vector<Cone> cones_;
   double dev_rad_ = 0;  // the deviation limit in radians
   std::vector<std::vector<Vec3>> samples_;
   BucketQueue<Item> heap_;
-  HugeVector<uint64_t> edges_;  // every edge once (key), until the heap is built
   uint64_t faces_ = 0;
   std::vector<uint32_t> nbr_;
   std::vector<std::pair<uint32_t, std::array<Vec3, 3>>> new_faces_;

@@ -8,6 +8,8 @@
 #include <random>
 #include <set>
 
+#include <tbb/global_control.h>
+
 #include "core/mesh_builder.h"
 #include "ooc/chunked_mesh.h"
 #include "ooc/importer.h"
@@ -263,9 +265,9 @@ TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   fs::remove_all(store);
 }
 
-TEST(Simplify, LargeMeshesUseThePartsPathAndStayClosed) {
+TEST(Simplify, LargeMeshesRunInParallelPartsStayClosedAndDoNotDependOnThreads) {
   SynthOptions so;
-  so.faces = 260000;  // above the size where the first part runs on every core
+  so.faces = 260000;  // batched passes in spatial parts (above 50k vertices)
   so.holes = 0;
   so.seed = 9;
   const std::string ply = tmp("large.ply");
@@ -273,17 +275,87 @@ TEST(Simplify, LargeMeshesUseThePartsPathAndStayClosed) {
     PlyWriter w(ply);
     synthesize_scan(w, so);
   }
-  HalfedgeMesh m = load_mesh(ply).mesh;
-  const HalfedgeMesh original = m;
-  SimplifyOptions o;
-  o.ratio = 0.05;
-  SimplifyResult r = simplify(m, nullptr, o);
-  EXPECT_NEAR(double(m.n_faces()), 0.05 * r.faces_before, 0.01 * 0.05 * r.faces_before);
-  EXPECT_EQ(boundary_edges(m), 0u);
-  EXPECT_TRUE(m.check_topology().ok());
-  CompareOptions co;
-  co.samples = 200000;
-  CompareResult c = compare_meshes(ChunkedMesh::from_mesh(original), ChunkedMesh::from_mesh(m), co);
-  EXPECT_LT(c.symmetric.max, 0.01 * c.diagonal) << to_text(c);
+  const HalfedgeMesh original = load_mesh(ply).mesh;
+  for (double ratio : {0.05, 0.3}) {
+    HalfedgeMesh m = original;
+    SimplifyOptions o;
+    o.ratio = ratio;
+    SimplifyResult r = simplify(m, nullptr, o);
+    EXPECT_NEAR(double(m.n_faces()), ratio * r.faces_before, 0.01 * ratio * r.faces_before);
+    EXPECT_EQ(boundary_edges(m), 0u);
+    EXPECT_TRUE(m.check_topology().ok());
+    CompareOptions co;
+    co.samples = 200000;
+    CompareResult c =
+        compare_meshes(ChunkedMesh::from_mesh(original), ChunkedMesh::from_mesh(m), co);
+    EXPECT_LT(c.symmetric.max, 0.01 * c.diagonal) << to_text(c);
+    // one thread: the same mesh, bit for bit
+    HalfedgeMesh one = original;
+    {
+      tbb::global_control gc(tbb::global_control::max_allowed_parallelism, 1);
+      simplify(one, nullptr, o);
+    }
+    ASSERT_EQ(one.n_faces(), m.n_faces());
+    ASSERT_EQ(one.vertices_size(), m.vertices_size());
+    for (Vertex v : m.vertices()) ASSERT_EQ(one.position(v), m.position(v));
+    for (Face f : m.faces()) {
+      std::vector<uint32_t> a, b;
+      for (Vertex v : m.vertices(f)) a.push_back(v.idx());
+      for (Vertex v : one.vertices(f)) b.push_back(v.idx());
+      ASSERT_EQ(a, b);
+    }
+  }
   fs::remove(ply);
+}
+
+TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
+  HalfedgeMesh base = grid(250);  // 63k vertices, 125k faces: batched, in parts
+  for (Vertex v : base.vertices()) {
+    Vec3 p = base.position(v);
+    p.z() = 0.1 * std::sin(9 * p.x()) * std::cos(7 * p.y());
+    base.position(v) = p;
+  }
+  {
+    HalfedgeMesh m = base;
+    std::vector<uint8_t> movable(m.vertices_size());
+    std::mt19937 rng(11);
+    std::set<std::array<double, 3>> locked;
+    for (Vertex v : m.vertices()) {
+      movable[v.idx()] = rng() % 4 != 0;
+      if (!movable[v.idx()])
+        locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+    }
+    SimplifyOptions o;
+    o.ratio = 0.2;
+    SimplifyResult r = simplify(m, &movable, o);
+    EXPECT_GT(r.collapses, 20000u);
+    auto after = positions(m);
+    for (auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
+    EXPECT_TRUE(m.check_topology().ok());
+  }
+  {
+    HalfedgeMesh m = base;
+    SimplifyOptions o;
+    o.ratio = 0.02;
+    o.max_valence = 7;
+    o.edge_length = 0.1;
+    o.aspect_ratio = 8;
+    simplify(m, nullptr, o);
+    EXPECT_TRUE(m.check_topology().ok());
+    for (Vertex v : m.vertices()) ASSERT_LE(m.valence(v), 7u);
+    for (Edge e : m.edges()) {
+      const Halfedge h = m.halfedge(e, 0);
+      ASSERT_LE((m.position(m.to_vertex(h)) - m.position(m.from_vertex(h))).norm(), 0.1 + 1e-12);
+    }
+  }
+  {
+    HalfedgeMesh m = base;
+    SimplifyOptions o;
+    o.ratio = 0.01;
+    o.lock_boundary = true;
+    simplify(m, nullptr, o);
+    EXPECT_EQ(boundary_edges(m), 1000u);  // every rim edge of the 250 x 250 grid
+    EXPECT_EQ(boundary_loops(m), 1u);
+    EXPECT_TRUE(m.check_topology().ok());
+  }
 }
