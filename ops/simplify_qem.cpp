@@ -214,6 +214,10 @@ class Engine {
       go_on = run_batched(out, stop, cancelled);
     }
     if (go_on && faces_ > L_.target_faces) {
+      if (last_pass_ > 0) {  // the batches' candidates, made exact, seed the queue
+        build_lists();
+        refresh_candidates(last_pass_ + 1);
+      }
       to_greedy_lists();
       run_greedy(out, cancelled);
     }
@@ -273,9 +277,9 @@ class Engine {
         for (uint32_t v : T_[t]) vt_[fill_[v]++] = t;
   }
 
-  /// Switch to per-vertex growing lists of the live triangles, for the greedy queue.
+  /// Switch to per-vertex growing lists of the live triangles (from the current compact
+  /// lists), for the greedy queue.
   void to_greedy_lists() {
-    build_lists();
     vtris_.assign(nv_, {});
     for (uint32_t v = 0; v < nv_; ++v)
       if (vt_off_[v + 1] > vt_off_[v])
@@ -370,55 +374,62 @@ class Engine {
     }
   }
 
+  /// The candidates of a batched pass (blocks of the lower vertex of each edge, in vertex
+  /// order). In the first pass every edge once (from its lower vertex); later, those of the
+  /// last pass whose vertices it did not touch (still exact), and the edges around the
+  /// vertices it touched, evaluated again (an edge of two, from the lower one). The lists must
+  /// be current.
+  void refresh_candidates(uint32_t pass) {
+    constexpr uint32_t kBlock = 4096;
+    const uint32_t nb = uint32_t((nv_ + kBlock - 1) / kBlock);
+    blocks_.resize(nb);
+    const uint32_t last_pass = pass - 1;
+    tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
+      std::vector<BItem>& out_b = blocks_[blk];
+      if (pass == 1)
+        out_b.clear();
+      else
+        out_b.erase(std::remove_if(out_b.begin(), out_b.end(),
+                                   [&](const BItem& it) {
+                                     return touched_[it.u] == last_pass ||
+                                            touched_[it.v] == last_pass;
+                                   }),
+                    out_b.end());
+      std::vector<uint32_t> nbr;
+      const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
+      for (uint32_t a = blk * kBlock; a < end; ++a) {
+        if (!vert_alive_[a] || (pass > 1 && touched_[a] != last_pass)) continue;
+        nbr.clear();
+        for (uint32_t t : tris_of(a))
+          if (tri_alive_[t])
+            for (uint32_t x : T_[t])
+              if (pass == 1 ? x > a : (x != a && (touched_[x] != last_pass || x > a)))
+                nbr.push_back(x);
+        std::sort(nbr.begin(), nbr.end());
+        nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
+        Cand c;
+        for (uint32_t x : nbr)
+          if (evaluate(a, x, c))
+            out_b.push_back(
+                BItem{c.cost, c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost)), c.p});
+      }
+    });
+  }
+
   /// Batched passes: every edge's collapse costed (in parallel), the cheapest fraction sorted
   /// (log buckets, as the queue) and done in that order, skipping those whose vertices an
   /// earlier collapse of the pass touched (their costs are stale: the next pass has them). The
   /// checks run on the live mesh, so every collapse is as valid as a greedy one; only the
   /// order differs, within a pass. Returns false if stopped (error limit or cancelled).
   bool run_batched(Output& out, uint64_t stop_faces, const std::function<bool()>& cancelled) {
-    constexpr uint32_t kBlock = 4096;
-    std::vector<std::vector<BItem>> blocks;
     std::vector<uint32_t> hist;
     std::vector<BItem> order;
     for (uint32_t pass = 1; faces_ > stop_faces; ++pass) {
       if (cancelled && cancelled()) return false;
       if (pass > 1) build_lists();
-      // Candidates: in the first pass every edge once (from its lower vertex); later, those
-      // of the last pass whose vertices it did not touch (still exact), and the edges around
-      // the vertices it touched, evaluated again (an edge of two, from the lower one).
-      const uint32_t nb = uint32_t((nv_ + kBlock - 1) / kBlock);
-      blocks.resize(nb);
-      const uint32_t last_pass = pass - 1;
-      tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
-        std::vector<BItem>& out_b = blocks[blk];
-        if (pass == 1)
-          out_b.clear();
-        else
-          out_b.erase(std::remove_if(out_b.begin(), out_b.end(),
-                                     [&](const BItem& it) {
-                                       return touched_[it.u] == last_pass ||
-                                              touched_[it.v] == last_pass;
-                                     }),
-                      out_b.end());
-        std::vector<uint32_t> nbr;
-        const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
-        for (uint32_t a = blk * kBlock; a < end; ++a) {
-          if (!vert_alive_[a] || (pass > 1 && touched_[a] != last_pass)) continue;
-          nbr.clear();
-          for (uint32_t t : tris_of(a))
-            if (tri_alive_[t])
-              for (uint32_t x : T_[t])
-                if (pass == 1 ? x > a : (x != a && (touched_[x] != last_pass || x > a)))
-                  nbr.push_back(x);
-          std::sort(nbr.begin(), nbr.end());
-          nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
-          Cand c;
-          for (uint32_t x : nbr)
-            if (evaluate(a, x, c))
-              out_b.push_back(BItem{c.cost, c.error, c.u, c.v,
-                                    uint32_t(BucketQueue<Item>::bucket(c.cost)), c.p});
-        }
-      });
+      last_pass_ = pass;
+      refresh_candidates(pass);
+      auto& blocks = blocks_;
       size_t n = 0;
       for (const auto& b : blocks) n += b.size();
       if (n == 0) return true;
@@ -583,8 +594,12 @@ class Engine {
 
   /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
   void run_greedy(Output& out, const std::function<bool()>& cancelled) {
-    {  // every edge once
-      HugeVector<Item> items;
+    if (last_pass_ > 0) {  // the batched passes' candidates
+      for (auto& b : blocks_) {
+        for (const BItem& it : b) heap_.push(Item{it.cost, it.u, it.v, stamp_[it.u], stamp_[it.v]});
+        std::vector<BItem>().swap(b);
+      }
+    } else {  // every edge once
       Cand c;
       std::vector<uint32_t> nbr;
       for (uint32_t a = 0; a < nv_; ++a) {
@@ -596,9 +611,8 @@ class Engine {
         std::sort(nbr.begin(), nbr.end());
         nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
         for (uint32_t x : nbr)
-          if (evaluate(a, x, c)) items.push_back(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
+          if (evaluate(a, x, c)) heap_.push(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
       }
-      for (const Item& it : items) heap_.push(it);
     }
     uint64_t since_poll = 0;
     while (!heap_.empty() && faces_ > L_.target_faces) {
@@ -858,7 +872,9 @@ class Engine {
   HugeVector<uint32_t> vt_off_, vt_, fill_;   // compact lists (batched passes)
   std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy)
   bool greedy_ = false, record_ = false;
-  HugeVector<uint8_t> part_;  // spatial part of each vertex (batched passes)
+  std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
+  uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
+  HugeVector<uint8_t> part_;                // spatial part of each vertex (batched passes)
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
