@@ -309,19 +309,32 @@ class Engine {
   }
 
   /// Edge use counts: boundary (1) and non-manifold (>2) edges lock or constrain vertices.
+  /// Each vertex looks at its own edges (in parallel, writing only its own flags); a boundary
+  /// halfedge is listed by its tail.
   void classify_edges() {
     boundary_.assign(nv_, 0);
-    for (uint32_t t = 0; t < nt_; ++t)
-      for (int k = 0; k < 3; ++k) {
-        const uint32_t a = T_[t][k], b = T_[t][(k + 1) % 3];
-        const int n = shared_triangles(a, b);
-        if (n == 1) {
-          boundary_[a] = boundary_[b] = 1;
-          boundary_edges_.emplace_back(key(a, b), t * 3 + k);
-        } else if (n > 2) {
-          locked_[a] = locked_[b] = 1;
+    constexpr uint32_t kBlock = 4096;
+    const uint32_t nb = uint32_t((nv_ + kBlock - 1) / kBlock);
+    std::vector<std::vector<std::pair<uint64_t, uint32_t>>> found(nb);
+    tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
+      const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
+      for (uint32_t a = blk * kBlock; a < end; ++a)
+        for (uint32_t t : tris_of(a)) {
+          const auto& x = T_[t];
+          const int k = x[0] == a ? 0 : x[1] == a ? 1 : 2;
+          const uint32_t next = x[(k + 1) % 3], prev = x[(k + 2) % 3];
+          for (uint32_t b : {next, prev}) {
+            const int n = shared_triangles(a, b);
+            if (n == 1) {
+              boundary_[a] = 1;
+              if (b == next) found[blk].emplace_back(key(a, b), t * 3 + k);
+            } else if (n > 2) {
+              locked_[a] = 1;
+            }
+          }
         }
-      }
+    });
+    for (auto& f : found) boundary_edges_.insert(boundary_edges_.end(), f.begin(), f.end());
     std::sort(boundary_edges_.begin(), boundary_edges_.end());
   }
 
@@ -339,16 +352,23 @@ class Engine {
   bool has(uint32_t t, uint32_t v) const { return T_[t][0] == v || T_[t][1] == v || T_[t][2] == v; }
 
   void build_quadrics() {
-    Q_.assign(nv_, Quadric{});
-    for (uint32_t t = 0; t < nt_; ++t) {
-      const auto& x = T_[t];
-      Vec3 n = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
-      const double area2 = n.norm();
-      if (area2 <= 0) continue;
-      n /= area2;
-      const double d = -n.dot(P_[x[0]]);
-      for (uint32_t v : x) Q_[v].add_plane(n, d, 0.5 * area2);
-    }
+    Q_.resize(nv_);
+    // each vertex sums the planes of its triangles (in parallel, in list order)
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
+                      [&](const tbb::blocked_range<uint32_t>& r) {
+                        for (uint32_t v = r.begin(); v != r.end(); ++v) {
+                          Quadric q;
+                          for (uint32_t t : tris_of(v)) {
+                            const auto& x = T_[t];
+                            Vec3 n = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
+                            const double area2 = n.norm();
+                            if (area2 <= 0) continue;
+                            n /= area2;
+                            q.add_plane(n, -n.dot(P_[x[0]]), 0.5 * area2);
+                          }
+                          Q_[v] = q;
+                        }
+                      });
     for (auto& [k, tk] : boundary_edges_) {
       const uint32_t t = tk / 3, c = tk % 3;
       const uint32_t a = T_[t][c], b = T_[t][(c + 1) % 3];
