@@ -132,8 +132,8 @@ class BucketQueue {
     if (x < 1) return 1;
     return std::min<size_t>(size_t(x), size_t(kPerOctave) * kOctaves);
   }
-  void push(const Item& it) {
-    const size_t b = bucket(it.cost);
+  void push(const Item& it) { push_bucket(bucket(it.cost), it); }
+  void push_bucket(size_t b, const Item& it) {
     buckets_[b].push_back(it);
     if (b < lowest_) lowest_ = b;
     ++size_;
@@ -244,11 +244,10 @@ class Engine {
     uint32_t u, v, su, sv;
   };
   /// A batched pass's candidate: the collapse as evaluate() found it (still exact when it is
-  /// applied: its vertices are untouched then), its queue bucket.
+  /// applied: its vertices are untouched then; the placement is found again), its bucket.
   struct BItem {
-    double cost, error;
+    double error;
     uint32_t u, v, bucket;
-    Vec3 p;
   };
   struct Span {
     const uint32_t *b, *e;
@@ -431,7 +430,7 @@ class Engine {
         for (uint32_t x : nbr)
           if (evaluate(a, x, c))
             out_b.push_back(
-                BItem{c.cost, c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost)), c.p});
+                BItem{c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
       }
     });
   }
@@ -537,9 +536,10 @@ class Engine {
   uint32_t try_item(const BItem& it, uint32_t pass, uint32_t& epoch) {
     if (touched_[it.u] == pass || touched_[it.v] == pass) return 0;
     if (!vert_alive_[it.u] || !vert_alive_[it.v]) return 0;
-    if (!collapse_ok(it.u, it.v, it.p, epoch)) return 0;
-    touched_[it.u] = touched_[it.v] = pass;
-    return collapse_batched(it.u, it.v, it.p);
+    Cand c;
+    if (!evaluate(it.u, it.v, c) || !collapse_ok(c.u, c.v, c.p, epoch)) return 0;
+    touched_[c.u] = touched_[c.v] = pass;
+    return collapse_batched(c.u, c.v, c.p);
   }
 
   /// Apply a batch (see run_batched); the collapses done.
@@ -616,7 +616,8 @@ class Engine {
   void run_greedy(Output& out, const std::function<bool()>& cancelled) {
     if (last_pass_ > 0) {  // the batched passes' candidates
       for (auto& b : blocks_) {
-        for (const BItem& it : b) heap_.push(Item{it.cost, it.u, it.v, stamp_[it.u], stamp_[it.v]});
+        for (const BItem& it : b)
+          heap_.push_bucket(it.bucket, Item{0, it.u, it.v, stamp_[it.u], stamp_[it.v]});
         std::vector<BItem>().swap(b);
       }
     } else {  // every edge once
