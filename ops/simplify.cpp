@@ -426,6 +426,10 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
   return first;
 }
 
+/// Working memory of simplifying one chunk, per face (its mesh decoded, the triangle soup, the
+/// engine's quadrics, lists and candidates, the rebuilt mesh), rounded up.
+constexpr uint64_t kWorkBytesPerFace = 1024;
+
 /// Chunks whose error curves are recorded in a pass (beyond this, an even sample).
 constexpr uint32_t kCurveChunks = 64;
 
@@ -437,6 +441,20 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
   pass.chunks = L;
   pass.faces_before = mesh.n_faces();
+  if (L == 1) {  // one chunk, no seams: straight to the goal
+    mesh.for_each_chunk_mut(
+        [&](Chunk& ch) {
+          qem::Output o = simplify_chunk(ch, movable, opt, goal, opt.max_error, false, true);
+          res.collapses += o.collapses;
+          res.max_error = std::max(res.max_error, o.max_error);
+        },
+        progress);
+    rematch(mesh);
+    pass.faces_after = mesh.n_faces();
+    pass.error_limit = opt.max_error;
+    pass.seconds = since(pt);
+    return pass;
+  }
   std::vector<qem::Curve> curves(L);
   std::vector<uint64_t> before(L);
   const double frac = pass.faces_before ? double(goal) / double(pass.faces_before) : 1.0;
@@ -563,12 +581,43 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       for (Vertex v : ch.mesh.vertices()) p[v] = mk[v.idx()] ? 0 : 1;
     });
   }
+  // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
+  const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
+  auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
   for (int pass = 0; pass < 64; ++pass) {
     ProgressFn p;
     if (opt.progress) {
       const double base = 1.0 - std::pow(0.5, pass), span = std::pow(0.5, pass + 1);
       p = [&, base, span](double f) { return opt.progress(base + span * f); };
     }
+    // When the whole mesh fits the budget as one chunk, it becomes one, simplified to the
+    // goal before it is written (no seams left: the in-memory result).
+    if (mesh.n_chunks() > 1 && fits(mesh.n_faces())) {
+      const auto pt = Clock::now();
+      SimplifyPass ps;
+      ps.chunks = 1;
+      ps.faces_before = mesh.n_faces();
+      const uint32_t n = static_cast<uint32_t>(mesh.n_chunks());
+      std::vector<PartitionNode> tree(1);
+      tree[0].chunk = 0;
+      mesh.regroup(
+          {0, n},
+          [&](const std::vector<const Chunk*>& ms, uint32_t g) {
+            Chunk c = merge_group(ms, g, 0, n);
+            qem::Output o = simplify_chunk(c, nullptr, opt, goal, opt.max_error, false, true);
+            res.collapses += o.collapses;
+            res.max_error = std::max(res.max_error, o.max_error);
+            return c;
+          },
+          tree, p);
+      rematch(mesh);
+      ps.faces_after = mesh.n_faces();
+      ps.error_limit = opt.max_error;
+      ps.seconds = since(pt);
+      res.passes.push_back(ps);
+      break;
+    }
+    // Else sibling chunks are merged after the first pass.
     if (pass > 0) {
       std::vector<PartitionNode> tree;
       const Manifest* man = mesh.manifest();
@@ -582,7 +631,11 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
           tree);
       rematch(mesh);
     }
-    SimplifyPass ps = chunk_pass(mesh, sel, opt, goal, res, p);
+    // If twice the goal fits as one chunk, the chunks stop there: the last half of the
+    // collapses, which decide the largest error, are made with no seams in the way.
+    uint64_t pass_goal = goal;
+    if (mesh.n_chunks() > 1 && fits(2 * goal)) pass_goal = std::min(mesh.n_faces(), 2 * goal);
+    SimplifyPass ps = chunk_pass(mesh, sel, opt, pass_goal, res, p);
     res.passes.push_back(ps);
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
     const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);

@@ -265,6 +265,40 @@ TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   fs::remove_all(store);
 }
 
+TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  ChunkedMesh original = ChunkedMesh::load(bunny());
+  HalfedgeMesh mem = load_mesh(bunny()).mesh;
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  simplify(mem, nullptr, o);
+  const std::string store = tmp("bunny_fits.mps");
+  fs::remove_all(store);
+  ImportOptions io;
+  io.chunk_faces = 4000;
+  import_mesh(bunny(), store, io);
+  {
+    ChunkedMesh cm = ChunkedMesh::open(store, 256 << 20);
+    ASSERT_GT(cm.n_chunks(), 10u);
+    SimplifyResult r = simplify(cm, nullptr, o);
+    ASSERT_EQ(r.passes.size(), 1u);
+    EXPECT_EQ(r.passes[0].chunks, 1u);
+    EXPECT_EQ(cm.n_chunks(), 1u);
+    EXPECT_NEAR(double(cm.n_faces()), double(mem.n_faces()), 2.0);
+    CompareOptions co;
+    co.samples = 200000;
+    CompareResult em = compare_meshes(original, ChunkedMesh::from_mesh(mem), co);
+    CompareResult ec = compare_meshes(original, cm, co);
+    // the in-memory quality (the vertices come in another order: ties break differently)
+    EXPECT_LT(ec.symmetric.max, 1.05 * em.symmetric.max) << to_text(ec) << to_text(em);
+    EXPECT_LT(ec.symmetric.mean, 1.05 * em.symmetric.mean) << to_text(ec) << to_text(em);
+    cm.for_each_chunk([](const Chunk& c) { ASSERT_TRUE(c.mesh.check_topology().ok()); });
+    cm.commit();
+  }
+  EXPECT_TRUE(verify_store(store).ok());
+  fs::remove_all(store);
+}
+
 TEST(Simplify, LargeMeshesRunInParallelPartsStayClosedAndDoNotDependOnThreads) {
   SynthOptions so;
   so.faces = 260000;  // batched passes in spatial parts (above 50k vertices)
