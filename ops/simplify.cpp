@@ -62,6 +62,10 @@ qem::Limits limits_of(const SimplifyOptions& o) {
   L.normal_deviation_deg = o.normal_deviation;
   L.hausdorff = o.hausdorff_error;
   L.max_valence = o.max_valence;
+  // fitting moves vertices after the guards have checked them: only without such guards
+  const bool guarded =
+      o.aspect_ratio > 0 || o.edge_length > 0 || o.normal_deviation > 0 || o.hausdorff_error > 0;
+  L.fit_iterations = guarded ? 0 : o.fit_iterations;
   return L;
 }
 
@@ -246,6 +250,7 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
   qem::Limits L = limits_of(opt);
   L.target_faces = target;
   L.max_error = max_error;
+  if (!apply) L.fit_iterations = 0;  // an error curve only
   qem::Output out = qem::simplify(s.points, s.tris, locked, L, record);
   if (apply) {
     std::vector<uint32_t> old_of_new;

@@ -33,6 +33,14 @@ struct SimplifyOptions {
   double hausdorff_error = 0;   ///< reject collapses that leave an original vertex farther
                                 ///< than this from the surface
   bool lock_boundary = false;   ///< true mesh boundary vertices neither move nor go
+  /// Rounds of fitting at the end: every surviving free vertex (not locked, not on a boundary
+  /// or seam) moves to the least-squares position between the input vertices it stands for
+  /// (their distances along the normals of the faces they lie on) and its own quadric, so
+  /// that faces straddle the input surface instead of cutting under its curvature: lower mean
+  /// and largest distance for some 20% more time. 0 = the quadric placements as they are.
+  /// Not done with the aspect ratio, edge length, normal deviation or Hausdorff guards (it
+  /// would move vertices after they were checked).
+  unsigned fit_iterations = 2;
   /// Fraction done; false cancels (throws Cancelled, the mesh unchanged).
   ProgressFn progress;
 };

@@ -9,6 +9,8 @@
 #include "core/geometry.h"
 #include "core/huge_alloc.h"
 
+#include <Eigen/Dense>
+
 #include <tbb/parallel_for.h>
 #include <algorithm>
 #include <cmath>
@@ -159,6 +161,8 @@ constexpr size_t kBatchMinTriangles = 20000;
 /// at twice the target, if less): the last collapses decide the largest error, they are made
 /// in exact order.
 constexpr uint64_t kGreedyTailFaces = 20000;
+/// Fitting: the weight of a vertex's own quadric against its samples' distances (1 = as much).
+constexpr double kFitQuadric = 1.0;
 /// Spatial parts of a batched pass (fixed, so that the result does not depend on the threads),
 /// above this many vertices.
 constexpr uint32_t kParts = 8;
@@ -182,6 +186,12 @@ class Engine {
     touched_.assign(nv_, 0);
     build_lists();
     for (uint32_t v = 0; v < nv_; ++v) vert_alive_[v] = vt_off_[v + 1] > vt_off_[v];
+    if (L_.fit_iterations > 0) {
+      parent_.resize(nv_);
+      for (uint32_t v = 0; v < nv_; ++v) parent_[v] = v;
+      orig_.assign(P_.begin(), P_.end());
+      used0_.assign(vert_alive_.begin(), vert_alive_.end());
+    }
     faces_ = nt_;
     classify_edges();
     build_quadrics();
@@ -225,6 +235,7 @@ class Engine {
       out.curve.error.push_back(out.max_error);
       out.curve.faces.push_back(faces_);
     }
+    if (L_.fit_iterations > 0) fit(L_.fit_iterations);
     out.faces = faces_;
     out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
     out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
@@ -382,6 +393,118 @@ class Engine {
     }
   }
 
+  /// Fit the surviving free vertices to the original surface: each original vertex is a
+  /// sample, on the closest face around the vertex it was collapsed into; each free vertex
+  /// moves to the least-squares position of the samples' distances along their faces' normals
+  /// (the faces then straddle the surface instead of cutting under its curvature, which
+  /// lowers the mean distance). Moves that would flip a face are undone.
+  void fit(unsigned iterations) {
+    for (uint32_t x = 0; x < nv_; ++x) {  // representatives (path halving)
+      uint32_t r = parent_[x];
+      while (parent_[r] != r) r = parent_[r] = parent_[parent_[r]];
+      parent_[x] = r;
+    }
+    build_lists();
+    const bool was_greedy = greedy_;
+    greedy_ = false;
+    std::vector<uint32_t> s_tri(nv_, ~0u);
+    std::vector<std::array<double, 3>> s_w(nv_);
+    std::vector<uint32_t> ts_off, ts;
+    std::vector<Vec3> moved(nv_);
+    std::vector<uint8_t> movable(nv_, 0);
+    for (uint32_t v = 0; v < nv_; ++v) movable[v] = vert_alive_[v] && !locked_[v] && !boundary_[v];
+    for (unsigned it = 0; it < iterations; ++it) {
+      tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
+                        [&](const tbb::blocked_range<uint32_t>& rg) {
+                          for (uint32_t x = rg.begin(); x != rg.end(); ++x) {
+                            s_tri[x] = ~0u;
+                            if (!used0_[x]) continue;
+                            double best = std::numeric_limits<double>::infinity(), w[3];
+                            auto look = [&](uint32_t t) {
+                              const auto& c = T_[t];
+                              const double d = closest_point_barycentric(orig_[x], P_[c[0]],
+                                                                         P_[c[1]], P_[c[2]], w);
+                              if (d < best) best = d, s_tri[x] = t, s_w[x] = {w[0], w[1], w[2]};
+                            };
+                            for (uint32_t t : tris_of(parent_[x])) look(t);
+                          }
+                        });
+      // samples per triangle
+      ts_off.assign(nt_ + 1, 0);
+      for (uint32_t x = 0; x < nv_; ++x)
+        if (s_tri[x] != ~0u) ++ts_off[s_tri[x] + 1];
+      for (size_t t = 0; t < nt_; ++t) ts_off[t + 1] += ts_off[t];
+      ts.resize(ts_off[nt_]);
+      {
+        std::vector<uint32_t> fill(ts_off.begin(), ts_off.end() - 1);
+        for (uint32_t x = 0; x < nv_; ++x)
+          if (s_tri[x] != ~0u) ts[fill[s_tri[x]]++] = x;
+      }
+      tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
+                        [&](const tbb::blocked_range<uint32_t>& rg) {
+                          for (uint32_t v = rg.begin(); v != rg.end(); ++v) {
+                            moved[v] = P_[v];
+                            if (!movable[v]) continue;
+                            double M[6] = {0, 0, 0, 0, 0, 0};  // xx xy xz yy yz zz
+                            Vec3 g(0, 0, 0);
+                            double ns = 0;
+                            for (uint32_t t : tris_of(v)) {
+                              const auto& c = T_[t];
+                              const Vec3 n = normal(t);
+                              const int k = c[0] == v ? 0 : c[1] == v ? 1 : 2;
+                              for (uint32_t i = ts_off[t]; i < ts_off[t + 1]; ++i) {
+                                const uint32_t x = ts[i];
+                                const auto& w = s_w[x];
+                                const Vec3 q = w[0] * P_[c[0]] + w[1] * P_[c[1]] + w[2] * P_[c[2]];
+                                const double a = w[k], r = n.dot(orig_[x] - q);
+                                M[0] += a * a * n.x() * n.x(), M[1] += a * a * n.x() * n.y();
+                                M[2] += a * a * n.x() * n.z(), M[3] += a * a * n.y() * n.y();
+                                M[4] += a * a * n.y() * n.z(), M[5] += a * a * n.z() * n.z();
+                                g += a * r * n;
+                                ns += a * a;
+                              }
+                            }
+                            const double tr = M[0] + M[3] + M[5];
+                            if (!(tr > 0) || !(Q_[v].w > 0)) continue;
+                            // and the vertex's own quadric (its distance to the planes it
+                            // stands for), weighted as much as the samples
+                            const double beta = kFitQuadric * ns / Q_[v].w;
+                            const double* q = Q_[v].a;
+                            const Vec3 pv = P_[v];
+                            const Vec3 qg(q[0] * pv.x() + q[1] * pv.y() + q[2] * pv.z() + q[3],
+                                          q[1] * pv.x() + q[4] * pv.y() + q[5] * pv.z() + q[6],
+                                          q[2] * pv.x() + q[5] * pv.y() + q[7] * pv.z() + q[8]);
+                            g -= beta * qg;
+                            Eigen::Matrix3d A;
+                            const double lam = 1e-6 * tr;
+                            A << M[0] + beta * q[0] + lam, M[1] + beta * q[1], M[2] + beta * q[2],
+                                M[1] + beta * q[1], M[3] + beta * q[4] + lam, M[4] + beta * q[5],
+                                M[2] + beta * q[2], M[4] + beta * q[5], M[5] + beta * q[7] + lam;
+                            const Eigen::Vector3d d =
+                                A.ldlt().solve(Eigen::Vector3d(g.x(), g.y(), g.z()));
+                            if (d.allFinite()) moved[v] = P_[v] + Vec3(d.x(), d.y(), d.z());
+                          }
+                        });
+      // apply; undo the moves around faces that would flip (or nearly), until none
+      std::vector<Vec3> old(P_.begin(), P_.end());
+      for (uint32_t v = 0; v < nv_; ++v) P_[v] = moved[v];
+      for (int round = 0; round < 8; ++round) {
+        bool any = false;
+        for (uint32_t t = 0; t < nt_; ++t) {
+          if (!tri_alive_[t]) continue;
+          const auto& c = T_[t];
+          const Vec3 n0 = (old[c[1]] - old[c[0]]).cross(old[c[2]] - old[c[0]]);
+          const Vec3 n1 = (P_[c[1]] - P_[c[0]]).cross(P_[c[2]] - P_[c[0]]);
+          if (n0.dot(n1) > 0.5 * n0.norm() * n1.norm()) continue;  // turned by less than 60
+          for (uint32_t x : c)
+            if (P_[x] != old[x]) P_[x] = old[x], any = true;
+        }
+        if (!any) break;
+      }
+    }
+    greedy_ = was_greedy;
+  }
+
   /// Count a collapse done (and sample the error curve).
   void note_collapse(Output& out, const Cand& c) {
     ++out.collapses;
@@ -429,8 +552,7 @@ class Engine {
         Cand c;
         for (uint32_t x : nbr)
           if (evaluate(a, x, c))
-            out_b.push_back(
-                BItem{c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
+            out_b.push_back(BItem{c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
       }
     });
   }
@@ -605,6 +727,7 @@ class Engine {
       }
     }
     vert_alive_[u] = 0;
+    if (!parent_.empty()) parent_[u] = v;
     P_[v] = p;
     Q_[v] += Q_[u];
     boundary_[v] = boundary_[v] || boundary_[u];
@@ -844,6 +967,7 @@ class Engine {
     }
     std::vector<uint32_t>().swap(vtris_[u]);
     vert_alive_[u] = 0;
+    if (!parent_.empty()) parent_[u] = v;
     P_[v] = p;
     Q_[v] += Q_[u];
     boundary_[v] = boundary_[v] || boundary_[u];
@@ -899,6 +1023,9 @@ class Engine {
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
+  HugeVector<uint32_t> parent_;  // the vertex each removed vertex went into (fitting)
+  std::vector<Vec3> orig_;       // the input positions (fitting)
+  std::vector<uint8_t> used0_;   // vertices used by a triangle at the start (fitting)
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
   std::vector<Cone> cones_;
   double dev_rad_ = 0;  // the deviation limit in radians

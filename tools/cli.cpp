@@ -4,6 +4,7 @@
 #include <algorithm>
 
 #include <cerrno>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -56,9 +57,10 @@ const char* kUsage =
     "      run a Python pipeline script with the meshpipe module (sys.argv = SCRIPT ARGS);\n"
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
-    "           [--lock-boundary] [--memory SIZE]\n"
+    "           [--lock-boundary] [--fit N] [--memory SIZE]\n"
     "      quadric-error simplification; IN and OUT are both files or both stores (a store is\n"
-    "      simplified chunk by chunk within SIZE, seams locked and then regrouped)\n"
+    "      simplified chunk by chunk within SIZE, seams locked and then regrouped); --fit N\n"
+    "      rounds of fitting the vertices to the input at the end (default 2, 0 = off)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
     "      Metro-style symmetric surface distance between two files or stores: max\n"
     "      (Hausdorff), mean and RMS, absolute and as % of the bounding-box diagonal\n"
@@ -330,7 +332,7 @@ void clone_store(const std::string& from, const std::string& to) {
 }
 
 int cmd_simplify(int argc, char** argv) {
-  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "memory"},
+  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "fit", "memory"},
                  {"lock-boundary", "stats"});
   if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
   const std::string &in = a.positional[0], &out = a.positional[1];
@@ -344,6 +346,12 @@ int cmd_simplify(int argc, char** argv) {
     throw UsageError("simplify needs a target: --ratio, --faces, --vertices or --max-error");
   if (o.max_error && !o.ratio && !o.n_faces && !o.n_vertices) o.n_faces = 1;
   o.lock_boundary = a.options.count("lock-boundary") > 0;
+  if (a.options.count("fit")) {
+    const double f = num("fit");
+    if (!(f >= 0 && f <= 16 && f == std::floor(f)))
+      throw UsageError("simplify: --fit takes a whole number of rounds from 0 to 16");
+    o.fit_iterations = static_cast<unsigned>(f);
+  }
   o.progress = terminal_progress("simplifying");
   SimplifyResult r;
   if (is_store_dir(in)) {

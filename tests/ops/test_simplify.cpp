@@ -265,6 +265,29 @@ TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   fs::remove_all(store);
 }
 
+TEST(Simplify, FittingLowersTheMeanDistanceOnTheBunny) {
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  ChunkedMesh original = ChunkedMesh::load(bunny());
+  CompareOptions co;
+  co.samples = 300000;
+  CompareResult e[2];
+  for (unsigned fit : {0u, 2u}) {
+    HalfedgeMesh m = load_mesh(bunny()).mesh;
+    SimplifyOptions o;
+    o.ratio = 0.1;
+    o.fit_iterations = fit;
+    simplify(m, nullptr, o);
+    EXPECT_NEAR(double(m.n_faces()), 6945.0, 70.0);
+    EXPECT_TRUE(m.check_topology().ok());
+    e[fit ? 1 : 0] = compare_meshes(original, ChunkedMesh::from_mesh(m), co);
+  }
+  // measured: mean 0.0192% -> 0.0157% of the diagonal, max 0.202% -> 0.196%
+  EXPECT_LT(e[1].symmetric.mean, 0.9 * e[0].symmetric.mean) << to_text(e[1]) << to_text(e[0]);
+  EXPECT_LT(e[1].symmetric.max, 1.05 * e[0].symmetric.max) << to_text(e[1]) << to_text(e[0]);
+  EXPECT_LT(e[1].symmetric.max, 0.0021 * e[1].diagonal);    // the goal: 0.21%
+  EXPECT_LT(e[1].symmetric.mean, 0.00017 * e[1].diagonal);  // 0.017%
+}
+
 TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
   if (!fs::exists(bunny())) GTEST_SKIP();
   ChunkedMesh original = ChunkedMesh::load(bunny());

@@ -84,3 +84,21 @@ def test_cli_simplify_and_compare(tmp_path):
     r = subprocess.run([exe, "simplify", BUNNY, str(tmp_path / "x.ply")], capture_output=True,
                        text=True)
     assert r.returncode == 2 and "target" in r.stderr
+
+
+@needs_bunny
+def test_fit_iterations_moves_only_free_vertices():
+    # fitting on (the default) moves the free vertices; off keeps the quadric placements;
+    # either way the locked rim stays bit for bit
+    results = {}
+    for fit in (0, 2):
+        mesh = mp.load(BUNNY)
+        rim = {tuple(mesh.points()[v.idx()]) for v in mesh.select_boundary_vertices().selected()
+               if not mesh.is_isolated(v)}
+        r = mp.MeshSimplification.simplify(mesh, ratio=0.1, lock_boundary=True,
+                                           fit_iterations=fit)
+        assert abs(r["faces_after"] - 6945) <= 70
+        pts = {tuple(p) for p in mesh.points()}
+        assert rim <= pts
+        results[fit] = np.array(sorted(pts))
+    assert results[0].shape != results[2].shape or not np.array_equal(results[0], results[2])
