@@ -4,6 +4,17 @@
 // decimation (D. Sieger, M. Botsch, "The Polygon Mesh Processing Library", 2019, after
 // Kobbelt, Campagna, Seidel 1998): normal cones for normal deviation, original vertices kept
 // as samples on the faces for the Hausdorff guard, aspect ratio, edge length and valence.
+//
+// Order of the collapses: batched passes first (every edge costed in parallel, the cheapest
+// half applied in cost order in spatial parts on every core, skipping edges whose vertices
+// already changed in the pass — the independent-set idea of parallel decimation, here with
+// every check made on the live mesh), then a strictly greedy queue for the last collapses,
+// which decide the largest error.
+//
+// The final fitting follows the distance energy of H. Hoppe, T. DeRose, T. Duchamp, J.
+// McDonald, W. Stuetzle, "Mesh Optimization", SIGGRAPH 1993 (sample points projected onto
+// the faces, vertex positions by linear least squares), with each vertex's quadric as the
+// regularizer.
 #include "ops/simplify_qem.h"
 
 #include "core/geometry.h"
