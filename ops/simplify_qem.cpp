@@ -424,6 +424,10 @@ class Engine {
     std::vector<Vec3> moved(nv_);
     std::vector<uint8_t> movable(nv_, 0);
     for (uint32_t v = 0; v < nv_; ++v) movable[v] = vert_alive_[v] && !locked_[v] && !boundary_[v];
+    std::vector<uint32_t> live;
+    for (uint32_t t = 0; t < nt_; ++t)
+      if (tri_alive_[t]) live.push_back(t);
+    std::vector<uint8_t> bad(live.size());
     for (unsigned it = 0; it < iterations; ++it) {
       tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
                         [&](const tbb::blocked_range<uint32_t>& rg) {
@@ -496,22 +500,30 @@ class Engine {
                             if (d.allFinite()) moved[v] = P_[v] + Vec3(d.x(), d.y(), d.z());
                           }
                         });
-      // apply; undo the moves around faces that would flip (or nearly), until none
-      std::vector<Vec3> old(P_.begin(), P_.end());
-      for (uint32_t v = 0; v < nv_; ++v) P_[v] = moved[v];
+      // undo the moves around faces that would flip (or turn by 60 degrees or more), until
+      // none does; then apply
       for (int round = 0; round < 8; ++round) {
+        tbb::parallel_for(tbb::blocked_range<size_t>(0, live.size(), 8192),
+                          [&](const tbb::blocked_range<size_t>& rg) {
+                            for (size_t i = rg.begin(); i != rg.end(); ++i) {
+                              const auto& c = T_[live[i]];
+                              const Vec3 n0 = (P_[c[1]] - P_[c[0]]).cross(P_[c[2]] - P_[c[0]]);
+                              const Vec3 n1 =
+                                  (moved[c[1]] - moved[c[0]]).cross(moved[c[2]] - moved[c[0]]);
+                              bad[i] = !(n0.dot(n1) > 0.5 * n0.norm() * n1.norm());
+                            }
+                          });
         bool any = false;
-        for (uint32_t t = 0; t < nt_; ++t) {
-          if (!tri_alive_[t]) continue;
-          const auto& c = T_[t];
-          const Vec3 n0 = (old[c[1]] - old[c[0]]).cross(old[c[2]] - old[c[0]]);
-          const Vec3 n1 = (P_[c[1]] - P_[c[0]]).cross(P_[c[2]] - P_[c[0]]);
-          if (n0.dot(n1) > 0.5 * n0.norm() * n1.norm()) continue;  // turned by less than 60
-          for (uint32_t x : c)
-            if (P_[x] != old[x]) P_[x] = old[x], any = true;
-        }
+        for (size_t i = 0; i < live.size(); ++i)
+          if (bad[i])
+            for (uint32_t x : T_[live[i]])
+              if (moved[x] != P_[x]) moved[x] = P_[x], any = true;
         if (!any) break;
       }
+      tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 8192),
+                        [&](const tbb::blocked_range<uint32_t>& rg) {
+                          for (uint32_t v = rg.begin(); v != rg.end(); ++v) P_[v] = moved[v];
+                        });
     }
     greedy_ = was_greedy;
   }
