@@ -722,6 +722,17 @@ class Engine {
         if (const uint32_t r = try_item(order[i], pass, epoch_)) done[0].emplace_back(i, r);
     }
     // count them in batch order (the parts' runs interleaved as one), then the deferred
+    uint64_t n = 0;
+    if (!record_) {  // no curve: the counts are enough
+      for (const auto& d : done)
+        for (auto [i, r] : d) {
+          faces_ -= r;
+          out.max_error = std::max(out.max_error, order[i].error);
+        }
+      for (const auto& d : done) n += d.size();
+      out.collapses += n;
+      return n;
+    }
     std::vector<std::pair<uint32_t, uint32_t>> all;
     for (uint32_t q = 0; q < parts_; ++q) all.insert(all.end(), done[q].begin(), done[q].end());
     std::sort(all.begin(), all.end());
