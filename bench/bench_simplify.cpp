@@ -1,8 +1,8 @@
 // Simplification against meshoptimizer 0.18 (meshopt_simplify), on the same inputs in one run:
 // the bunny and synthetic scans, at 10% and 1% of the faces. Time, throughput, faces reached
 // and the Metro-style symmetric error (ops/compare) as a fraction of the bounding-box
-// diagonal. MeshPipe runs in memory (one core) and as a store of chunks (both cores, the way a
-// scan larger than RAM is simplified).
+// diagonal. MeshPipe runs in memory and as a store of chunks (the way a scan larger than RAM is
+// simplified), both on every core.
 //
 //   bench_simplify [SIZES...]      default: bunny 1M 4M 16M; WORK (default /tmp/meshpipe-bench)
 //                                  holds the synthetic inputs and stores between runs

@@ -80,7 +80,9 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
 /// with its seam vertices locked, the error budget shared by all chunks (a flat region gives
 /// up more faces than a detailed one), then passes over groups of neighbouring chunks merged
 /// into one, which simplify the former seams, until the target is met (within 1%) or a single
-/// chunk is left. A store keeps the result in its dirty chunks until commit(). Memory: the
+/// chunk is left. A store whose faces fit its cache budget as one chunk (about 1 KiB per face)
+/// is merged into one chunk and simplified as one: the in-memory result. A store keeps the
+/// result in its dirty chunks until commit(). Memory: the
 /// store's chunk cache plus, per thread, the working set of one chunk (about 1 KiB per face
 /// of the largest chunk); open the store with a cache budget that leaves room for it.
 /// @param movable  a VertexSelection of the mesh, or null: only its vertices may move or go
