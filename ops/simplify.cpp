@@ -589,6 +589,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
   const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
   auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
+  bool aim_double = true;
   for (int pass = 0; pass < 64; ++pass) {
     ProgressFn p;
     if (opt.progress) {
@@ -638,13 +639,19 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     }
     // If twice the goal fits as one chunk, the chunks stop there: the last half of the
     // collapses, which decide the largest error, are made with no seams in the way.
+    // (with room to spare: what the seam locks keep must fit too)
     uint64_t pass_goal = goal;
-    if (mesh.n_chunks() > 1 && fits(2 * goal)) pass_goal = std::min(mesh.n_faces(), 2 * goal);
+    if (aim_double && mesh.n_chunks() > 1 && fits(3 * goal) && mesh.n_faces() > 2 * goal)
+      pass_goal = 2 * goal;
     SimplifyPass ps = chunk_pass(mesh, sel, opt, pass_goal, res, p);
     res.passes.push_back(ps);
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
     const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);
-    if (met || mesh.n_chunks() <= 1 || (pass > 0 && ps.faces_after >= ps.faces_before)) break;
+    if (met || mesh.n_chunks() <= 1) break;
+    if (pass > 0 && ps.faces_after >= ps.faces_before) {
+      if (pass_goal == goal) break;  // nothing more to gain
+      aim_double = false;            // the chunks stall above twice the goal: aim at the goal
+    }
   }
   if (movable)
     mesh.for_each_chunk_mut([&](Chunk& ch) { ch.mesh.remove_vertex_property(kLockProperty); });

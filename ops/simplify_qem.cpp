@@ -246,7 +246,7 @@ class Engine {
       out.curve.error.push_back(out.max_error);
       out.curve.faces.push_back(faces_);
     }
-    if (L_.fit_iterations > 0) fit(L_.fit_iterations);
+    if (L_.fit_iterations > 0 && !cancelled_) fit(L_.fit_iterations);
     out.faces = faces_;
     out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
     out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
@@ -502,7 +502,8 @@ class Engine {
                         });
       // undo the moves around faces that would flip (or turn by 60 degrees or more), until
       // none does; then apply
-      for (int round = 0; round < 8; ++round) {
+      // (each round undoes at least one move for good, so this ends)
+      for (bool any = true; any;) {
         tbb::parallel_for(tbb::blocked_range<size_t>(0, live.size(), 8192),
                           [&](const tbb::blocked_range<size_t>& rg) {
                             for (size_t i = rg.begin(); i != rg.end(); ++i) {
@@ -513,12 +514,11 @@ class Engine {
                               bad[i] = !(n0.dot(n1) > 0.5 * n0.norm() * n1.norm());
                             }
                           });
-        bool any = false;
+        any = false;
         for (size_t i = 0; i < live.size(); ++i)
           if (bad[i])
             for (uint32_t x : T_[live[i]])
               if (moved[x] != P_[x]) moved[x] = P_[x], any = true;
-        if (!any) break;
       }
       tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 8192),
                         [&](const tbb::blocked_range<uint32_t>& rg) {
@@ -539,9 +539,9 @@ class Engine {
     }
   }
 
-  /// The candidates of a batched pass (blocks of the lower vertex of each edge, in vertex
-  /// order). In the first pass every edge once (from its lower vertex); later, those of the
-  /// last pass whose vertices it did not touch (still exact), and the edges around the
+  /// The candidates of a batched pass, in blocks of vertices (an edge sits in the block of the
+  /// vertex it was costed from). In the first pass every edge once (from its lower vertex); later,
+  /// those of the last pass whose vertices it did not touch (still exact), and the edges around the
   /// vertices it touched, evaluated again (an edge of two, from the lower one). The lists must
   /// be current.
   void refresh_candidates(uint32_t pass) {
@@ -589,7 +589,10 @@ class Engine {
     std::vector<uint32_t> hist;
     std::vector<BItem> order;
     for (uint32_t pass = 1; faces_ > stop_faces; ++pass) {
-      if (cancelled && cancelled()) return false;
+      if (cancelled && cancelled()) {
+        cancelled_ = true;
+        return false;
+      }
       if (pass > 1) build_lists();
       last_pass_ = pass;
       refresh_candidates(pass);
@@ -698,11 +701,12 @@ class Engine {
       }
       std::vector<std::vector<uint32_t>> deferred(parts_);
       std::vector<uint32_t> epochs(parts_, epoch_);
+      std::vector<std::vector<uint32_t>> mine(parts_);  // batch indices by the part of u
+      for (uint32_t i = 0; i < order.size(); ++i) mine[part_[order[i].u]].push_back(i);
       tbb::parallel_for(uint32_t(0), parts_, [&](uint32_t q) {
-        for (uint32_t i = 0; i < order.size(); ++i) {
+        for (uint32_t i : mine[q]) {
           const BItem& it = order[i];
-          const uint8_t pu = part_[it.u], pv = part_[it.v];
-          if (pu != q) continue;
+          const uint8_t pv = part_[it.v];
           if (pv == q && (touched_[it.u] == pass || touched_[it.v] == pass)) continue;
           if (pv != q || !within(it.u, it.v, uint8_t(q))) {
             deferred[q].push_back(i);
@@ -796,7 +800,10 @@ class Engine {
     while (!heap_.empty() && faces_ > L_.target_faces) {
       if (cancelled && ++since_poll >= 4096) {
         since_poll = 0;
-        if (cancelled()) break;
+        if (cancelled()) {
+          cancelled_ = true;
+          break;
+        }
       }
       const Item it = heap_.pop();
       if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
@@ -1050,7 +1057,7 @@ class Engine {
   uint32_t epoch_ = 0;
   HugeVector<uint32_t> vt_off_, vt_, fill_;   // compact lists (batched passes)
   std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy)
-  bool greedy_ = false, record_ = false;
+  bool greedy_ = false, record_ = false, cancelled_ = false;
   std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
   uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
   HugeVector<uint8_t> part_;                // spatial part of each vertex (batched passes)
