@@ -8,6 +8,7 @@
 #include "ops/simplify.h"
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <malloc.h>
 
@@ -20,6 +21,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <tuple>
 #include <unordered_map>
 
 #include "ooc/chunked_mesh.h"
@@ -382,6 +384,127 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
   return out;
 }
 
+/// The whole mesh as one chunk, simplified to `goal` straight from its chunks' faces: copies
+/// welded by global id (in global id order, which is the input's order for an imported store),
+/// only the result built as a mesh. Vertex and face properties come from the first copy and
+/// the source face; user locks from the temporary lock property.
+Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const SimplifyOptions& opt,
+                      uint64_t goal, SimplifyResult& res) {
+  struct Ref {
+    uint64_t g;
+    uint32_t k, l;
+    bool operator<(const Ref& o) const { return std::tie(g, k, l) < std::tie(o.g, o.k, o.l); }
+  };
+  std::vector<Ref> refs;
+  size_t nf = 0;
+  for (uint32_t k = 0; k < ms.size(); ++k) {
+    for (Vertex v : ms[k]->mesh.vertices())
+      refs.push_back({ms[k]->global_ids[v.idx()], k, v.idx()});
+    nf += ms[k]->mesh.n_faces();
+  }
+  tbb::parallel_sort(refs.begin(), refs.end());
+  std::vector<std::vector<uint32_t>> local_new(ms.size());
+  std::vector<VertexProperty<int>> lock_props(ms.size());
+  for (uint32_t k = 0; k < ms.size(); ++k) {
+    local_new[k].assign(ms[k]->mesh.vertices_size(), ~0u);
+    lock_props[k] = ms[k]->mesh.get_vertex_property<int>(kLockProperty);
+  }
+  Soup s;
+  std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local) of each vertex
+  std::vector<uint64_t> gids;
+  std::vector<uint8_t> locked, isolated;
+  for (size_t i = 0; i < refs.size(); ++i) {
+    const Ref& r = refs[i];
+    const HalfedgeMesh& m = ms[r.k]->mesh;
+    const Vertex v = m.vertex_handle(r.l);
+    if (i == 0 || r.g != refs[i - 1].g) {
+      vsrc.emplace_back(r.k, r.l);
+      gids.push_back(r.g);
+      s.points.push_back(m.position(v));
+      locked.push_back(0);
+      isolated.push_back(m.is_isolated(v));
+    }
+    const uint32_t n = static_cast<uint32_t>(vsrc.size() - 1);
+    local_new[r.k][r.l] = n;
+    if (lock_props[r.k] && lock_props[r.k][v]) locked[n] = 1;
+  }
+  std::vector<std::pair<uint32_t, uint32_t>> fsrc;  // (member, face) of each triangle
+  s.tris.reserve(nf);
+  fsrc.reserve(nf);
+  std::vector<uint32_t> corner;
+  for (uint32_t k = 0; k < ms.size(); ++k)
+    for (Face f : ms[k]->mesh.faces()) {
+      corner.clear();
+      for (Vertex v : ms[k]->mesh.vertices(f)) corner.push_back(local_new[k][v.idx()]);
+      for (size_t j = 1; j + 1 < corner.size(); ++j) {
+        s.tris.push_back({corner[0], corner[j], corner[j + 1]});
+        fsrc.emplace_back(k, f.idx());
+      }
+    }
+  qem::Limits L = limits_of(opt);
+  L.target_faces = goal;
+  L.lock_boundary = opt.lock_boundary;
+  qem::Output o = qem::simplify(s.points, s.tris, locked, L, false);
+  res.collapses += o.collapses;
+  res.max_error = std::max(res.max_error, o.max_error);
+  // the result: surviving vertices (and isolated ones) in order, surviving triangles
+  std::vector<uint8_t> used(vsrc.size(), 0);
+  for (size_t t = 0; t < s.tris.size(); ++t)
+    if (o.face_alive[t])
+      for (uint32_t v : s.tris[t]) used[v] = 1;
+  Chunk out(id);
+  HalfedgeMesh& m = out.mesh;
+  std::vector<uint32_t> new_of_old(vsrc.size(), ~0u), old_of_new;
+  for (uint32_t v = 0; v < vsrc.size(); ++v)
+    if (used[v] || isolated[v]) {
+      new_of_old[v] = static_cast<uint32_t>(old_of_new.size());
+      old_of_new.push_back(v);
+    }
+  for (uint32_t v : old_of_new) {
+    m.add_vertex(s.points[v]);
+    out.global_ids.push_back(gids[v]);
+  }
+  for (const auto& a : ms[0]->mesh.vertex_property_container().arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0 || a->name() == kLockProperty) continue;
+    auto dst = m.vertex_property_container().add_like(*a);
+    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
+    for (uint32_t k = 0; k < ms.size(); ++k)
+      src[k] = ms[k]->mesh.vertex_property_container().find(a->name());
+    for (uint32_t i = 0; i < old_of_new.size(); ++i) {
+      const auto [k, l] = vsrc[old_of_new[i]];
+      if (src[k]) dst->copy_from(*src[k], l, i);
+    }
+  }
+  if (lock_props[0]) {  // the lock rides on to the next operation's end (removed there)
+    auto p = m.vertex_property<int>(kLockProperty, 0);
+    for (uint32_t i = 0; i < old_of_new.size(); ++i) p[m.vertex_handle(i)] = locked[old_of_new[i]];
+  }
+  std::vector<uint64_t> offsets{0}, indices;
+  std::vector<uint32_t> tri_of_face;
+  for (uint32_t t = 0; t < s.tris.size(); ++t) {
+    if (!o.face_alive[t]) continue;
+    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
+    offsets.push_back(indices.size());
+    tri_of_face.push_back(t);
+  }
+  std::vector<uint64_t> face_source;
+  m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source);
+  for (const auto& a : ms[0]->mesh.face_property_container().arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0) continue;
+    auto dst = m.face_property_container().add_like(*a);
+    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
+    for (uint32_t k = 0; k < ms.size(); ++k)
+      src[k] = ms[k]->mesh.face_property_container().find(a->name());
+    for (uint32_t i = 0; i < face_source.size(); ++i) {
+      const auto [k, f] = fsrc[tri_of_face[face_source[i]]];
+      if (src[k]) dst->copy_from(*src[k], f, i);
+    }
+  }
+  for (uint32_t i = static_cast<uint32_t>(out.global_ids.size()); i < m.vertices_size(); ++i)
+    out.global_ids.push_back(local_global_id(id, i));  // split copies (rare)
+  return out;
+}
+
 /// Groups for the next pass: merge sibling leaves of the partition tree (a node whose children
 /// are both leaves becomes a leaf); without a tree, consecutive pairs. Returns the offsets and
 /// the new tree.
@@ -609,11 +732,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       mesh.regroup(
           {0, n},
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
-            Chunk c = merge_group(ms, g, 0, n);
-            qem::Output o = simplify_chunk(c, nullptr, opt, goal, opt.max_error, false, true);
-            res.collapses += o.collapses;
-            res.max_error = std::max(res.max_error, o.max_error);
-            return c;
+            return simplify_merged(ms, g, opt, goal, res);
           },
           tree, p);
       rematch(mesh);

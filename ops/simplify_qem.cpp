@@ -205,6 +205,9 @@ class Engine {
     }
     faces_ = nt_;
     classify_edges();
+    if (L_.lock_boundary)
+      for (size_t v = 0; v < nv_; ++v)
+        if (boundary_[v] && !locked_[v]) locked_[v] = 1;
     build_quadrics();
     if (L_.normal_deviation_deg > 0) {
       cones_.resize(nt_);

@@ -18,6 +18,7 @@ struct Limits {
   double aspect_ratio = 0, edge_length = 0, normal_deviation_deg = 0, hausdorff = 0;
   unsigned max_valence = 0;
   unsigned fit_iterations = 0;  ///< rounds of fitting the free vertices to the input at the end
+  bool lock_boundary = false;   ///< lock the vertices on boundary edges (found by the engine)
 };
 
 /// The error curve of a run: after each collapse, the largest error so far and the faces left.

@@ -17,6 +17,7 @@
 #include "ooc/ply_io.h"
 #include "ooc/store.h"
 #include "ops/compare.h"
+#include "ops/select.h"
 #include "ops/simplify.h"
 #include "ops_test_util.h"
 #include "tools/synth.h"
@@ -319,6 +320,36 @@ TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
     cm.commit();
   }
   EXPECT_TRUE(verify_store(store).ok());
+  {  // again, with a selection and lock_boundary: locked vertices stay bit for bit
+    ChunkedMesh cm = ChunkedMesh::open(store, 256 << 20);
+    const uint64_t rim = cm.n_boundary_edges();
+    Selection movable = select_by_expr(cm, ElementKind::Vertex, [&](Handle h) {
+      const Vec3 p = cm.position(Vertex(h.id()));
+      return int(std::floor(p.x() * 1000)) % 3 != 0;
+    });
+    std::set<std::array<double, 3>> locked;
+    cm.for_each_chunk([&](const Chunk& c) {
+      const std::vector<uint8_t> mk = movable.bits().to_mask(c.id);
+      for (Vertex v : c.mesh.vertices())
+        if (!mk[v.idx()] && !c.mesh.is_isolated(v)) {
+          const Vec3& p = c.mesh.position(v);
+          locked.insert({p.x(), p.y(), p.z()});
+        }
+    });
+    SimplifyOptions lo = o;
+    lo.lock_boundary = true;
+    SimplifyResult r = simplify(cm, &movable, lo);
+    EXPECT_EQ(r.passes.size(), 1u);
+    std::set<std::array<double, 3>> after;
+    cm.for_each_chunk([&](const Chunk& c) {
+      for (Vertex v : c.mesh.vertices())
+        after.insert({c.mesh.position(v).x(), c.mesh.position(v).y(), c.mesh.position(v).z()});
+      EXPECT_FALSE(c.mesh.get_vertex_property<int>("meshpipe:simplify_locked"));
+    });
+    for (auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
+    EXPECT_EQ(cm.n_boundary_edges(), rim);  // every rim edge kept
+    EXPECT_LT(r.faces_after, r.faces_before);
+  }
   fs::remove_all(store);
 }
 
