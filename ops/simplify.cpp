@@ -105,6 +105,20 @@ void copy_properties(const PropertyContainer& from, PropertyContainer& to,
   }
 }
 
+/// The surviving triangles of `s` as polygons for build_from_polygons, vertices renumbered by
+/// `new_of_old`, with the triangle each polygon comes from.
+void survivors(const Soup& s, const std::vector<uint8_t>& alive,
+               const std::vector<uint32_t>& new_of_old, std::vector<uint64_t>& offsets,
+               std::vector<uint64_t>& indices, std::vector<uint32_t>& tri_of_face) {
+  offsets.assign(1, 0);
+  for (uint32_t t = 0; t < s.tris.size(); ++t) {
+    if (!alive[t]) continue;
+    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
+    offsets.push_back(indices.size());
+    tri_of_face.push_back(t);
+  }
+}
+
 /// Build the simplified mesh: surviving vertices (and those no triangle used) in their old
 /// order, surviving triangles; vertex and face properties carried.
 /// @param keep_fans  per old vertex, or empty: never split these (seam vertices)
@@ -126,14 +140,9 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
   HalfedgeMesh m(old.chunk_id());
   m.reserve(old_of_new.size(), 3 * s.tris.size() / 2, s.tris.size());
   for (uint32_t o : old_of_new) m.add_vertex(s.points[o]);
-  std::vector<uint64_t> offsets{0}, indices;
+  std::vector<uint64_t> offsets, indices;
   std::vector<uint32_t> tri_of_face;
-  for (uint32_t t = 0; t < s.tris.size(); ++t) {
-    if (!out.face_alive[t]) continue;
-    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
-    offsets.push_back(indices.size());
-    tri_of_face.push_back(t);
-  }
+  survivors(s, out.face_alive, new_of_old, offsets, indices, tri_of_face);
   copy_properties(old.vertex_property_container(), m.vertex_property_container(), old_of_new);
   std::vector<uint8_t> keep;
   if (!keep_fans.empty()) {
@@ -479,14 +488,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     auto p = m.vertex_property<int>(kLockProperty, 0);
     for (uint32_t i = 0; i < old_of_new.size(); ++i) p[m.vertex_handle(i)] = locked[old_of_new[i]];
   }
-  std::vector<uint64_t> offsets{0}, indices;
+  std::vector<uint64_t> offsets, indices;
   std::vector<uint32_t> tri_of_face;
-  for (uint32_t t = 0; t < s.tris.size(); ++t) {
-    if (!o.face_alive[t]) continue;
-    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
-    offsets.push_back(indices.size());
-    tri_of_face.push_back(t);
-  }
+  survivors(s, o.face_alive, new_of_old, offsets, indices, tri_of_face);
   std::vector<uint64_t> face_source;
   m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source);
   for (const auto& a : ms[0]->mesh.face_property_container().arrays()) {

@@ -767,13 +767,18 @@ class Engine {
           if (x == u) x = v;
       }
     }
+    absorb(u, v, p);
+    return removed;
+  }
+
+  /// The vertex state of a collapse u -> v at p (u's triangles already rewired or removed).
+  void absorb(uint32_t u, uint32_t v, const Vec3& p) {
     vert_alive_[u] = 0;
     if (!parent_.empty()) parent_[u] = v;
     P_[v] = p;
     Q_[v] += Q_[u];
     boundary_[v] = boundary_[v] || boundary_[u];
     ++stamp_[v];
-    return removed;
   }
 
   /// Strictly greedy: a priority queue of edge collapses, updated around each collapse.
@@ -1010,12 +1015,7 @@ class Engine {
       }
     }
     std::vector<uint32_t>().swap(vtris_[u]);
-    vert_alive_[u] = 0;
-    if (!parent_.empty()) parent_[u] = v;
-    P_[v] = p;
-    Q_[v] += Q_[u];
-    boundary_[v] = boundary_[v] || boundary_[u];
-    ++stamp_[v];
+    absorb(u, v, p);
     // drop dead triangles from v's list; update cones and samples of the faces around v
     auto& vt = vtris_[v];
     vt.erase(std::remove_if(vt.begin(), vt.end(), [&](uint32_t t) { return !tri_alive_[t]; }),
