@@ -174,9 +174,12 @@ constexpr size_t kBatchMinTriangles = 20000;
 constexpr uint64_t kGreedyTailFaces = 20000;
 /// Fitting: the weight of a vertex's own quadric against its samples' distances (1 = as much).
 constexpr double kFitQuadric = 1.0;
-/// Spatial parts of a batched pass (fixed, so that the result does not depend on the threads),
-/// above this many vertices.
-constexpr uint32_t kParts = 8;
+/// Spatial parts of a batched pass, above kPartMinVertices vertices: at least kParts, about one
+/// per kVerticesPerPart vertices (small enough for a part's collapses to stay in cache), at
+/// most kMaxParts (a power of two: kd halving). Their number depends on the mesh only, so the
+/// result does not depend on the threads.
+constexpr uint32_t kParts = 8, kMaxParts = 128;
+constexpr size_t kVerticesPerPart = 16384;
 constexpr size_t kPartMinVertices = 50000;
 /// A batched pass considers at most this fraction of its candidates (cheapest first).
 constexpr double kBatchFraction = 0.5;
@@ -651,7 +654,8 @@ class Engine {
     for (uint32_t v = 0; v < nv_; ++v)
       if (vert_alive_[v]) ids.push_back(v);
     std::vector<std::pair<size_t, size_t>> ranges{{0, ids.size()}};
-    while (ranges.size() < kParts) {
+    const size_t want = std::clamp<size_t>(nv_ / kVerticesPerPart, kParts, kMaxParts);
+    while (ranges.size() < want) {
       std::vector<std::pair<size_t, size_t>> next;
       for (auto [a, b] : ranges) {
         BBox box;
@@ -668,7 +672,7 @@ class Engine {
       }
       ranges = std::move(next);
     }
-    for (uint8_t q = 0; q < ranges.size(); ++q)
+    for (uint32_t q = 0; q < ranges.size(); ++q)
       for (size_t i = ranges[q].first; i < ranges[q].second; ++i) part_[ids[i]] = q;
     parts_ = uint32_t(ranges.size());
   }
