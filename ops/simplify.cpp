@@ -316,6 +316,30 @@ void rematch(ChunkedMesh& mesh) {
   mesh.set_counts(nv, nf, ne, nb, st.seam_vertices);
 }
 
+/// Copy the members' user properties of one element kind into `to`: new element i comes from
+/// element src_of(i) = (member, index). `skip` names a property left out (or null).
+template <class Container, class SrcOf>
+void copy_member_properties(const std::vector<const Chunk*>& ms, Container container,
+                            PropertyContainer& to, size_t n, SrcOf src_of,
+                            const char* skip = nullptr) {
+  for (const auto& a : container(ms[0]->mesh).arrays()) {
+    if (a->name().compare(0, 3, "mp:") == 0 || (skip && a->name() == skip)) continue;
+    auto dst = to.add_like(*a);
+    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
+    for (uint32_t k = 0; k < ms.size(); ++k) src[k] = container(ms[k]->mesh).find(a->name());
+    for (uint32_t i = 0; i < n; ++i) {
+      const auto [k, e] = src_of(i);
+      if (src[k]) dst->copy_from(*src[k], e, i);
+    }
+  }
+}
+const PropertyContainer& vertex_props(const HalfedgeMesh& m) {
+  return m.vertex_property_container();
+}
+const PropertyContainer& face_props(const HalfedgeMesh& m) {
+  return m.face_property_container();
+}
+
 /// Merge chunks [lo, hi) into chunk `id`: vertices united by global id, faces and vertex/face
 /// properties carried; vertices with copies outside the group get a provisional seam entry
 /// (no copies listed) so that rematch() knows they may be shared.
@@ -350,15 +374,8 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
           outside[local_new[k][s.vertex_local[i]]] = 1;
   }
   // vertex properties, from the copy each vertex was first seen in
-  for (const auto& a : ms[0]->mesh.vertex_property_container().arrays()) {
-    if (a->name().compare(0, 3, "mp:") == 0) continue;
-    auto dst = m.vertex_property_container().add_like(*a);
-    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
-    for (uint32_t k = 0; k < ms.size(); ++k)
-      src[k] = ms[k]->mesh.vertex_property_container().find(a->name());
-    for (uint32_t i = 0; i < vsrc.size(); ++i)
-      if (src[vsrc[i].first]) dst->copy_from(*src[vsrc[i].first], vsrc[i].second, i);
-  }
+  copy_member_properties(ms, vertex_props, m.vertex_property_container(), vsrc.size(),
+                         [&](uint32_t i) { return vsrc[i]; });
   std::vector<uint64_t> offsets{0}, indices;
   std::vector<std::pair<uint32_t, uint32_t>> fsrc;
   offsets.reserve(nf + 1);
@@ -370,17 +387,8 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
     }
   std::vector<uint64_t> face_source;
   m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source, &outside);
-  for (const auto& a : ms[0]->mesh.face_property_container().arrays()) {
-    if (a->name().compare(0, 3, "mp:") == 0) continue;
-    auto dst = m.face_property_container().add_like(*a);
-    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
-    for (uint32_t k = 0; k < ms.size(); ++k)
-      src[k] = ms[k]->mesh.face_property_container().find(a->name());
-    for (uint32_t i = 0; i < face_source.size(); ++i) {
-      const auto& [k, f] = fsrc[face_source[i]];
-      if (src[k]) dst->copy_from(*src[k], f, i);
-    }
-  }
+  copy_member_properties(ms, face_props, m.face_property_container(), face_source.size(),
+                         [&](uint32_t i) { return fsrc[face_source[i]]; });
   for (uint32_t i = static_cast<uint32_t>(out.global_ids.size()); i < m.vertices_size(); ++i)
     out.global_ids.push_back(local_global_id(id, i));  // split copies (rare)
   for (uint32_t i = 0; i < outside.size(); ++i)
@@ -473,17 +481,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     m.add_vertex(s.points[v]);
     out.global_ids.push_back(gids[v]);
   }
-  for (const auto& a : ms[0]->mesh.vertex_property_container().arrays()) {
-    if (a->name().compare(0, 3, "mp:") == 0 || a->name() == kLockProperty) continue;
-    auto dst = m.vertex_property_container().add_like(*a);
-    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
-    for (uint32_t k = 0; k < ms.size(); ++k)
-      src[k] = ms[k]->mesh.vertex_property_container().find(a->name());
-    for (uint32_t i = 0; i < old_of_new.size(); ++i) {
-      const auto [k, l] = vsrc[old_of_new[i]];
-      if (src[k]) dst->copy_from(*src[k], l, i);
-    }
-  }
+  copy_member_properties(
+      ms, vertex_props, m.vertex_property_container(), old_of_new.size(),
+      [&](uint32_t i) { return vsrc[old_of_new[i]]; }, kLockProperty);
   if (lock_props[0]) {  // the lock rides on to the next operation's end (removed there)
     auto p = m.vertex_property<int>(kLockProperty, 0);
     for (uint32_t i = 0; i < old_of_new.size(); ++i) p[m.vertex_handle(i)] = locked[old_of_new[i]];
@@ -493,17 +493,8 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
   survivors(s, o.face_alive, new_of_old, offsets, indices, tri_of_face);
   std::vector<uint64_t> face_source;
   m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source);
-  for (const auto& a : ms[0]->mesh.face_property_container().arrays()) {
-    if (a->name().compare(0, 3, "mp:") == 0) continue;
-    auto dst = m.face_property_container().add_like(*a);
-    std::vector<std::shared_ptr<BasePropertyArray>> src(ms.size());
-    for (uint32_t k = 0; k < ms.size(); ++k)
-      src[k] = ms[k]->mesh.face_property_container().find(a->name());
-    for (uint32_t i = 0; i < face_source.size(); ++i) {
-      const auto [k, f] = fsrc[tri_of_face[face_source[i]]];
-      if (src[k]) dst->copy_from(*src[k], f, i);
-    }
-  }
+  copy_member_properties(ms, face_props, m.face_property_container(), face_source.size(),
+                         [&](uint32_t i) { return fsrc[tri_of_face[face_source[i]]]; });
   for (uint32_t i = static_cast<uint32_t>(out.global_ids.size()); i < m.vertices_size(); ++i)
     out.global_ids.push_back(local_global_id(id, i));  // split copies (rare)
   return out;
