@@ -34,6 +34,24 @@ std::string bunny() {
   return test::bunny_path();
 }
 
+/// A fresh store of `input` in chunks of about `chunk_faces` faces; returns its path.
+std::string import_store(const std::string& input, const std::string& name, uint32_t chunk_faces) {
+  const std::string store = tmp(name);
+  fs::remove_all(store);
+  ImportOptions io;
+  io.chunk_faces = chunk_faces;
+  io.memory_budget = 64 << 20;
+  import_mesh(input, store, io);
+  return store;
+}
+
+/// The bunny simplified in memory with `o`.
+HalfedgeMesh simplified_bunny(const SimplifyOptions& o) {
+  HalfedgeMesh m = load_mesh(bunny()).mesh;
+  simplify(m, nullptr, o);
+  return m;
+}
+
 HalfedgeMesh grid(int n, double size = 1.0) {
   HalfedgeMesh m;
   std::vector<Vertex> v;
@@ -217,12 +235,7 @@ TEST(Simplify, ClosedStaysClosedInMemoryAndInChunks) {
   simplify(m, nullptr, o);
   EXPECT_EQ(boundary_edges(m), 0u);
   EXPECT_TRUE(m.check_topology().ok());
-  const std::string store = tmp("closed.mps");
-  fs::remove_all(store);
-  ImportOptions io;
-  io.chunk_faces = 1500;
-  io.memory_budget = 64 << 20;
-  import_mesh(ply, store, io);
+  const std::string store = import_store(ply, "closed.mps", 1500);
   {
     ChunkedMesh cm = ChunkedMesh::open(store, 2 << 20);
     ASSERT_GT(cm.n_chunks(), 16u);
@@ -241,16 +254,10 @@ TEST(Simplify, ClosedStaysClosedInMemoryAndInChunks) {
 TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   if (!fs::exists(bunny())) GTEST_SKIP();
   ChunkedMesh original = ChunkedMesh::load(bunny());
-  HalfedgeMesh mem = load_mesh(bunny()).mesh;
   SimplifyOptions o;
   o.ratio = 0.1;
-  simplify(mem, nullptr, o);
-  const std::string store = tmp("bunny.mps");
-  fs::remove_all(store);
-  ImportOptions io;
-  io.chunk_faces = 600;
-  io.memory_budget = 64 << 20;
-  import_mesh(bunny(), store, io);
+  const HalfedgeMesh mem = simplified_bunny(o);
+  const std::string store = import_store(bunny(), "bunny.mps", 600);
   ChunkedMesh cm = ChunkedMesh::open(store, 3 << 19);
   ASSERT_GT(cm.n_chunks(), 100u);
   SimplifyResult r = simplify(cm, nullptr, o);
@@ -292,15 +299,10 @@ TEST(Simplify, FittingLowersTheMeanDistanceOnTheBunny) {
 TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
   if (!fs::exists(bunny())) GTEST_SKIP();
   ChunkedMesh original = ChunkedMesh::load(bunny());
-  HalfedgeMesh mem = load_mesh(bunny()).mesh;
   SimplifyOptions o;
   o.ratio = 0.1;
-  simplify(mem, nullptr, o);
-  const std::string store = tmp("bunny_fits.mps");
-  fs::remove_all(store);
-  ImportOptions io;
-  io.chunk_faces = 4000;
-  import_mesh(bunny(), store, io);
+  const HalfedgeMesh mem = simplified_bunny(o);
+  const std::string store = import_store(bunny(), "bunny_fits.mps", 4000);
   {
     ChunkedMesh cm = ChunkedMesh::open(store, 256 << 20);
     ASSERT_GT(cm.n_chunks(), 10u);
