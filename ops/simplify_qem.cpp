@@ -60,45 +60,24 @@ struct Quadric {
     return a[0] * x * x + 2 * a[1] * x * y + 2 * a[2] * x * z + 2 * a[3] * x + a[4] * y * y +
            2 * a[5] * y * z + 2 * a[6] * y + a[7] * z * z + 2 * a[8] * z + a[9];
   }
-  /// The minimizer, if the system is well conditioned: a 3x3 LDL^T with symmetric (largest
-  /// diagonal first) pivoting, rejecting indefinite and nearly singular systems (flat or
-  /// straight neighbourhoods: the caller uses the endpoints then).
+  /// The minimizer, if the system is well conditioned: Cramer's rule on the 3x3 system (no
+  /// branches but the test), rejecting nearly singular systems (flat or straight
+  /// neighbourhoods: the caller uses the endpoints then). The matrix is a sum of plane
+  /// quadrics, so positive semidefinite: its determinant is the product of its eigenvalues, and
+  /// det <= eps * trace^3 bounds the smallest one relative to the largest.
   bool optimum(Vec3& out) const {
-    double A[3][3] = {{a[0], a[1], a[2]}, {a[1], a[4], a[5]}, {a[2], a[5], a[7]}};
-    double b[3] = {-a[3], -a[6], -a[8]};
-    int perm[3] = {0, 1, 2};
-    double d[3];
-    for (int k = 0; k < 3; ++k) {
-      int m = k;
-      for (int i = k + 1; i < 3; ++i)
-        if (A[i][i] > A[m][m]) m = i;
-      if (m != k) {
-        std::swap(A[k], A[m]);
-        for (auto& row : A) std::swap(row[k], row[m]);
-        std::swap(b[k], b[m]);
-        std::swap(perm[k], perm[m]);
-      }
-      const double piv = A[k][k];
-      if (!(piv > 0)) return false;
-      d[k] = piv;
-      for (int i = k + 1; i < 3; ++i) {
-        const double f = A[i][k] / piv;
-        for (int j = k; j < 3; ++j) A[i][j] -= f * A[k][j];
-        b[i] -= f * b[k];
-      }
-    }
-    if (std::min({d[0], d[1], d[2]}) <= 1e-10 * std::max({d[0], d[1], d[2]})) return false;
-    double x[3];
-    for (int k = 2; k >= 0; --k) {
-      double r = b[k];
-      for (int j = k + 1; j < 3; ++j) r -= A[k][j] * x[j];
-      x[k] = r / A[k][k];
-    }
-    double o[3];
-    for (int k = 0; k < 3; ++k) o[perm[k]] = x[k];
-    out = Vec3(o[0], o[1], o[2]);
-    return std::isfinite(o[0]) && std::isfinite(o[1]) && std::isfinite(o[2]);
+    const double xx = a[0], xy = a[1], xz = a[2], yy = a[4], yz = a[5], zz = a[7];
+    const double c00 = yy * zz - yz * yz, c01 = xz * yz - xy * zz, c02 = xy * yz - xz * yy;
+    const double det = xx * c00 + xy * c01 + xz * c02;
+    const double tr = xx + yy + zz;
+    if (!(det > kSingular * tr * tr * tr)) return false;
+    const double c11 = xx * zz - xz * xz, c12 = xy * xz - xx * yz, c22 = xx * yy - xy * xy;
+    const double bx = -a[3], by = -a[6], bz = -a[8], inv = 1.0 / det;
+    out = Vec3((c00 * bx + c01 * by + c02 * bz) * inv, (c01 * bx + c11 * by + c12 * bz) * inv,
+               (c02 * bx + c12 * by + c22 * bz) * inv);
+    return std::isfinite(out.x()) && std::isfinite(out.y()) && std::isfinite(out.z());
   }
+  static constexpr double kSingular = 1e-12;
 };
 
 /// A cone of normals: every normal within `angle` of `axis`.
