@@ -190,14 +190,17 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   bool cancelled = false;
   const uint64_t start_faces = s.tris.size();
   uint64_t polls = 0;
-  qem::Output out = qem::simplify(s.points, s.tris, locked, L, false, [&] {
-    if (!opt.progress) return false;
-    (void)++polls;
-    cancelled =
-        !opt.progress(0.9 * std::min(1.0, double(polls * 4096) /
-                                              std::max<double>(1, start_faces - L.target_faces)));
-    return cancelled;
-  });
+  qem::Output out = qem::simplify(
+      s.points, s.tris, locked, L, false,
+      [&] {
+        if (!opt.progress) return false;
+        (void)++polls;
+        cancelled = !opt.progress(
+            0.9 * std::min(1.0, double(polls * 4096) /
+                                    std::max<double>(1, start_faces - L.target_faces)));
+        return cancelled;
+      },
+      &mesh.positions());
   if (cancelled) throw Cancelled();
   BuildReport br;
   mesh = rebuild(mesh, s, out, {}, nullptr, &br);
@@ -262,7 +265,7 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
   L.target_faces = target;
   L.max_error = max_error;
   if (!apply) L.fit_iterations = 0;  // an error curve only
-  qem::Output out = qem::simplify(s.points, s.tris, locked, L, record);
+  qem::Output out = qem::simplify(s.points, s.tris, locked, L, record, {}, &ch.mesh.positions());
   if (apply) {
     std::vector<uint32_t> old_of_new;
     HalfedgeMesh m = rebuild(ch.mesh, s, out, seam, &old_of_new, nullptr);

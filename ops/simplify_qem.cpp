@@ -166,7 +166,7 @@ constexpr double kBatchFraction = 0.5;
 class Engine {
  public:
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
-         const std::vector<uint8_t>& locked, const Limits& L)
+         const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input)
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
     locked_.assign(locked.begin(), locked.end());
     locked_.resize(nv_, 0);
@@ -182,7 +182,12 @@ class Engine {
     if (L_.fit_iterations > 0) {
       parent_.resize(nv_);
       for (uint32_t v = 0; v < nv_; ++v) parent_[v] = v;
-      orig_.assign(P_.begin(), P_.end());
+      if (input && input->size() == nv_) {
+        orig_ = input->data();
+      } else {
+        orig_copy_.assign(P_.begin(), P_.end());
+        orig_ = orig_copy_.data();
+      }
       used0_.assign(vert_alive_.begin(), vert_alive_.end());
     }
     faces_ = nt_;
@@ -253,9 +258,13 @@ class Engine {
   /// A batched pass's candidate: the collapse as evaluate() found it (still exact when it is
   /// applied: its vertices are untouched then; the placement is found again), its bucket.
   struct BItem {
-    double error;
+    float error;  // rounded up: never below the collapse's error
     uint32_t u, v, bucket;
   };
+  static float round_up(double x) {
+    const float f = float(x);
+    return double(f) < x ? std::nextafter(f, std::numeric_limits<float>::infinity()) : f;
+  }
   struct Span {
     const uint32_t *b, *e;
     const uint32_t* begin() const { return b; }
@@ -403,12 +412,22 @@ class Engine {
     build_lists();
     const bool was_greedy = greedy_;
     greedy_ = false;
-    std::vector<uint32_t> s_tri(nv_, ~0u);
-    std::vector<std::array<double, 3>> s_w(nv_);
-    std::vector<uint32_t> ts_off, ts;
-    std::vector<Vec3> moved(nv_);
-    std::vector<uint8_t> movable(nv_, 0);
-    for (uint32_t v = 0; v < nv_; ++v) movable[v] = vert_alive_[v] && !locked_[v] && !boundary_[v];
+    // the free vertices, numbered 0..n-1 through slot[] (touched_ is free again by now)
+    std::vector<uint32_t> free_v;
+    HugeVector<uint32_t>& slot = touched_;
+    for (uint32_t v = 0; v < nv_; ++v) {
+      slot[v] = ~0u;
+      if (vert_alive_[v] && !locked_[v] && !boundary_[v]) {
+        slot[v] = uint32_t(free_v.size());
+        free_v.push_back(v);
+      }
+    }
+    std::vector<Vec3> moved(free_v.size());
+    auto after = [&](uint32_t x) -> const Vec3& { return slot[x] == ~0u ? P_[x] : moved[slot[x]]; };
+    // each input vertex's face and barycentric coordinates there
+    HugeVector<uint32_t> s_tri(nv_, ~0u);
+    HugeVector<std::array<float, 2>> s_w(nv_);  // of corners 1 and 2 (corner 0: the rest)
+    HugeVector<uint32_t> ts_off, ts;
     std::vector<uint32_t> live;
     for (uint32_t t = 0; t < nt_; ++t)
       if (tri_alive_[t]) live.push_back(t);
@@ -424,7 +443,8 @@ class Engine {
                               const auto& c = T_[t];
                               const double d = closest_point_barycentric(orig_[x], P_[c[0]],
                                                                          P_[c[1]], P_[c[2]], w);
-                              if (d < best) best = d, s_tri[x] = t, s_w[x] = {w[0], w[1], w[2]};
+                              if (d < best)
+                                best = d, s_tri[x] = t, s_w[x] = {float(w[1]), float(w[2])};
                             };
                             for (uint32_t t : tris_of(parent_[x])) look(t);
                           }
@@ -436,55 +456,56 @@ class Engine {
       for (size_t t = 0; t < nt_; ++t) ts_off[t + 1] += ts_off[t];
       ts.resize(ts_off[nt_]);
       {
-        std::vector<uint32_t> fill(ts_off.begin(), ts_off.end() - 1);
+        HugeVector<uint32_t> fill(ts_off.begin(), ts_off.end() - 1);
         for (uint32_t x = 0; x < nv_; ++x)
           if (s_tri[x] != ~0u) ts[fill[s_tri[x]]++] = x;
       }
-      tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
-                        [&](const tbb::blocked_range<uint32_t>& rg) {
-                          for (uint32_t v = rg.begin(); v != rg.end(); ++v) {
-                            moved[v] = P_[v];
-                            if (!movable[v]) continue;
-                            double M[6] = {0, 0, 0, 0, 0, 0};  // xx xy xz yy yz zz
-                            Vec3 g(0, 0, 0);
-                            double ns = 0;
-                            for (uint32_t t : tris_of(v)) {
-                              const auto& c = T_[t];
-                              const Vec3 n = normal(t);
-                              const int k = c[0] == v ? 0 : c[1] == v ? 1 : 2;
-                              for (uint32_t i = ts_off[t]; i < ts_off[t + 1]; ++i) {
-                                const uint32_t x = ts[i];
-                                const auto& w = s_w[x];
-                                const Vec3 q = w[0] * P_[c[0]] + w[1] * P_[c[1]] + w[2] * P_[c[2]];
-                                const double a = w[k], r = n.dot(orig_[x] - q);
-                                M[0] += a * a * n.x() * n.x(), M[1] += a * a * n.x() * n.y();
-                                M[2] += a * a * n.x() * n.z(), M[3] += a * a * n.y() * n.y();
-                                M[4] += a * a * n.y() * n.z(), M[5] += a * a * n.z() * n.z();
-                                g += a * r * n;
-                                ns += a * a;
-                              }
-                            }
-                            const double tr = M[0] + M[3] + M[5];
-                            if (!(tr > 0) || !(Q_[v].w > 0)) continue;
-                            // and the vertex's own quadric (its distance to the planes it
-                            // stands for), weighted as much as the samples
-                            const double beta = kFitQuadric * ns / Q_[v].w;
-                            const double* q = Q_[v].a;
-                            const Vec3 pv = P_[v];
-                            const Vec3 qg(q[0] * pv.x() + q[1] * pv.y() + q[2] * pv.z() + q[3],
-                                          q[1] * pv.x() + q[4] * pv.y() + q[5] * pv.z() + q[6],
-                                          q[2] * pv.x() + q[5] * pv.y() + q[7] * pv.z() + q[8]);
-                            g -= beta * qg;
-                            Eigen::Matrix3d A;
-                            const double lam = 1e-6 * tr;
-                            A << M[0] + beta * q[0] + lam, M[1] + beta * q[1], M[2] + beta * q[2],
-                                M[1] + beta * q[1], M[3] + beta * q[4] + lam, M[4] + beta * q[5],
-                                M[2] + beta * q[2], M[4] + beta * q[5], M[5] + beta * q[7] + lam;
-                            const Eigen::Vector3d d =
-                                A.ldlt().solve(Eigen::Vector3d(g.x(), g.y(), g.z()));
-                            if (d.allFinite()) moved[v] = P_[v] + Vec3(d.x(), d.y(), d.z());
-                          }
-                        });
+      tbb::parallel_for(
+          tbb::blocked_range<uint32_t>(0, uint32_t(free_v.size()), 1024),
+          [&](const tbb::blocked_range<uint32_t>& rg) {
+            for (uint32_t i = rg.begin(); i != rg.end(); ++i) {
+              const uint32_t v = free_v[i];
+              moved[i] = P_[v];
+              double M[6] = {0, 0, 0, 0, 0, 0};  // xx xy xz yy yz zz
+              Vec3 g(0, 0, 0);
+              double ns = 0;
+              for (uint32_t t : tris_of(v)) {
+                const auto& c = T_[t];
+                const Vec3 n = normal(t);
+                const int k = c[0] == v ? 0 : c[1] == v ? 1 : 2;
+                for (uint32_t j = ts_off[t]; j < ts_off[t + 1]; ++j) {
+                  const uint32_t x = ts[j];
+                  const double w1 = s_w[x][0], w2 = s_w[x][1], w0 = 1 - w1 - w2;
+                  // relative to corner 0: the weights' rounding scales edges, not positions
+                  const Vec3 q = P_[c[0]] + w1 * (P_[c[1]] - P_[c[0]]) + w2 * (P_[c[2]] - P_[c[0]]);
+                  const double a = k == 0 ? w0 : k == 1 ? w1 : w2, r = n.dot(orig_[x] - q);
+                  M[0] += a * a * n.x() * n.x(), M[1] += a * a * n.x() * n.y();
+                  M[2] += a * a * n.x() * n.z(), M[3] += a * a * n.y() * n.y();
+                  M[4] += a * a * n.y() * n.z(), M[5] += a * a * n.z() * n.z();
+                  g += a * r * n;
+                  ns += a * a;
+                }
+              }
+              const double tr = M[0] + M[3] + M[5];
+              if (!(tr > 0) || !(Q_[v].w > 0)) continue;
+              // and the vertex's own quadric (its distance to the planes it stands
+              // for), weighted as much as the samples
+              const double beta = kFitQuadric * ns / Q_[v].w;
+              const double* q = Q_[v].a;
+              const Vec3 pv = P_[v];
+              const Vec3 qg(q[0] * pv.x() + q[1] * pv.y() + q[2] * pv.z() + q[3],
+                            q[1] * pv.x() + q[4] * pv.y() + q[5] * pv.z() + q[6],
+                            q[2] * pv.x() + q[5] * pv.y() + q[7] * pv.z() + q[8]);
+              g -= beta * qg;
+              Eigen::Matrix3d A;
+              const double lam = 1e-6 * tr;
+              A << M[0] + beta * q[0] + lam, M[1] + beta * q[1], M[2] + beta * q[2],
+                  M[1] + beta * q[1], M[3] + beta * q[4] + lam, M[4] + beta * q[5],
+                  M[2] + beta * q[2], M[4] + beta * q[5], M[5] + beta * q[7] + lam;
+              const Eigen::Vector3d d = A.ldlt().solve(Eigen::Vector3d(g.x(), g.y(), g.z()));
+              if (d.allFinite()) moved[i] = P_[v] + Vec3(d.x(), d.y(), d.z());
+            }
+          });
       // undo the moves around faces that would flip (or turn by 60 degrees or more), until
       // none does; then apply
       // (each round undoes at least one move for good, so this ends)
@@ -495,7 +516,7 @@ class Engine {
                               const auto& c = T_[live[i]];
                               const Vec3 n0 = (P_[c[1]] - P_[c[0]]).cross(P_[c[2]] - P_[c[0]]);
                               const Vec3 n1 =
-                                  (moved[c[1]] - moved[c[0]]).cross(moved[c[2]] - moved[c[0]]);
+                                  (after(c[1]) - after(c[0])).cross(after(c[2]) - after(c[0]));
                               bad[i] = !(n0.dot(n1) > 0.5 * n0.norm() * n1.norm());
                             }
                           });
@@ -503,12 +524,9 @@ class Engine {
         for (size_t i = 0; i < live.size(); ++i)
           if (bad[i])
             for (uint32_t x : T_[live[i]])
-              if (moved[x] != P_[x]) moved[x] = P_[x], any = true;
+              if (slot[x] != ~0u && moved[slot[x]] != P_[x]) moved[slot[x]] = P_[x], any = true;
       }
-      tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 8192),
-                        [&](const tbb::blocked_range<uint32_t>& rg) {
-                          for (uint32_t v = rg.begin(); v != rg.end(); ++v) P_[v] = moved[v];
-                        });
+      for (size_t i = 0; i < free_v.size(); ++i) P_[free_v[i]] = moved[i];
     }
     greedy_ = was_greedy;
   }
@@ -536,9 +554,11 @@ class Engine {
     const uint32_t last_pass = pass - 1;
     tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
       std::vector<BItem>& out_b = blocks_[blk];
-      if (pass == 1)
+      const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
+      if (pass == 1) {  // about one edge per two triangle corners (E = 3F/2 for 3F corners)
         out_b.clear();
-      else
+        out_b.reserve((vt_off_[end] - vt_off_[blk * kBlock]) / 2 + 64);
+      } else
         out_b.erase(std::remove_if(out_b.begin(), out_b.end(),
                                    [&](const BItem& it) {
                                      return touched_[it.u] == last_pass ||
@@ -546,7 +566,6 @@ class Engine {
                                    }),
                     out_b.end());
       std::vector<uint32_t> nbr;
-      const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
       for (uint32_t a = blk * kBlock; a < end; ++a) {
         if (!vert_alive_[a] || (pass > 1 && touched_[a] != last_pass)) continue;
         nbr.clear();
@@ -560,7 +579,8 @@ class Engine {
         Cand c;
         for (uint32_t x : nbr)
           if (evaluate(a, x, c))
-            out_b.push_back(BItem{c.error, c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
+            out_b.push_back(
+                BItem{round_up(c.error), c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
       }
     });
   }
@@ -717,7 +737,7 @@ class Engine {
       for (const auto& d : done)
         for (auto [i, r] : d) {
           faces_ -= r;
-          out.max_error = std::max(out.max_error, order[i].error);
+          out.max_error = std::max<double>(out.max_error, order[i].error);
         }
       for (const auto& d : done) n += d.size();
       out.collapses += n;
@@ -1051,8 +1071,9 @@ class Engine {
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
   HugeVector<uint32_t> parent_;  // the vertex each removed vertex went into (fitting)
-  std::vector<Vec3> orig_;       // the input positions (fitting)
-  std::vector<uint8_t> used0_;   // vertices used by a triangle at the start (fitting)
+  const Vec3* orig_ = nullptr;   // the input positions (fitting): the caller's or orig_copy_
+  HugeVector<Vec3> orig_copy_;
+  std::vector<uint8_t> used0_;  // vertices used by a triangle at the start (fitting)
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
   std::vector<Cone> cones_;
   double dev_rad_ = 0;  // the deviation limit in radians
@@ -1068,8 +1089,8 @@ class Engine {
 
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                const std::function<bool()>& cancelled) {
-  Engine e(points, triangles, locked, limits);
+                const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+  Engine e(points, triangles, locked, limits, input);
   return e.run(record_curve, cancelled);
 }
 

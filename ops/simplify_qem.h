@@ -45,8 +45,11 @@ struct Output {
 ///                   a chunk seam: no collapse may make a triangle of three seam vertices (the
 ///                   neighbour chunk could make the same triangle facing the other way)
 /// @param cancelled  polled now and then; true stops the run early (the caller discards it)
+/// @param input      the points as they were on entry, if the caller keeps them until the run
+///                   returns (the fitting reads them; else it keeps a copy); null = none
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                const std::function<bool()>& cancelled = {});
+                const std::function<bool()>& cancelled = {},
+                const std::vector<Vec3>* input = nullptr);
 
 }  // namespace meshpipe::qem
