@@ -5,13 +5,16 @@
 // simplified), both on every core.
 //
 //   bench_simplify [SIZES...]      default: bunny 1M 4M 16M; WORK (default /tmp/meshpipe-bench)
-//                                  holds the synthetic inputs and stores between runs
+//                                  holds the synthetic inputs and stores between runs; each time
+//                                  is the median of RUNS runs (default 3 up to 5M faces, else 1)
 #include <meshoptimizer.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -56,6 +59,16 @@ void row(const std::string& input, uint64_t faces, double ratio, const char* too
   std::fflush(stdout);
 }
 
+/// The median time of `runs` calls of `once` (which returns its time; the last call's result
+/// is what the caller keeps).
+template <class F>
+double median_time(int runs, F&& once) {
+  std::vector<double> t;
+  for (int i = 0; i < runs; ++i) t.push_back(once());
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -93,6 +106,10 @@ int main(int argc, char** argv) {
     std::vector<unsigned> idx;
     for (Face f : original.faces())
       for (Vertex v : original.vertices(f)) idx.push_back(v.idx());
+    // timings on a shared machine vary by 10-20%: the median of three runs up to 5M faces
+    const int runs = std::getenv("RUNS") ? std::max(1, std::atoi(std::getenv("RUNS")))
+                     : F <= 5000000      ? 3
+                                         : 1;
     CompareOptions co;
     co.samples = std::min<uint64_t>(2000000, 10 * F);
     const std::string store = work + "/simplify_" + size + ".mps";
@@ -100,39 +117,50 @@ int main(int argc, char** argv) {
       const uint64_t target = uint64_t(F * ratio);
       {  // meshoptimizer 0.18, no error limit
         std::vector<unsigned> out(idx.size());
-        const double t = now();
-        const size_t n = meshopt_simplify(out.data(), idx.data(), idx.size(), pos.data(),
-                                          pts.size(), 12, 3 * target, 1.0f, 0, nullptr);
-        const double dt = now() - t;
+        size_t n = 0;
+        const double dt = median_time(runs, [&] {
+          const double t = now();
+          n = meshopt_simplify(out.data(), idx.data(), idx.size(), pos.data(), pts.size(), 12,
+                               3 * target, 1.0f, 0, nullptr);
+          return now() - t;
+        });
         out.resize(n);
         HalfedgeMesh m = from_triangles(pts, out);
         const ChunkedMesh view = ChunkedMesh::from_mesh(m);
         row(size, F, ratio, "meshoptimizer 0.18", dt, n / 3, compare_meshes(orig_view, view, co));
       }
-      {  // MeshPipe in memory
-        HalfedgeMesh m = original;
-        SimplifyOptions o;
-        o.ratio = ratio;
-        const double t = now();
-        simplify(m, nullptr, o);
-        const double dt = now() - t;
+      {  // MeshPipe in memory (the copy of the input not timed)
+        HalfedgeMesh m;
+        const double dt = median_time(runs, [&] {
+          m = original;
+          SimplifyOptions o;
+          o.ratio = ratio;
+          const double t = now();
+          simplify(m, nullptr, o);
+          return now() - t;
+        });
         const ChunkedMesh view = ChunkedMesh::from_mesh(m);
         row(size, F, ratio, "meshpipe (memory)", dt, m.n_faces(),
             compare_meshes(orig_view, view, co));
       }
       {  // MeshPipe on a store of chunks (import not timed: it is done once per scan)
-        fs::remove_all(store);
-        ImportOptions io;
-        io.chunk_faces = uint32_t(std::clamp<uint64_t>(F / 16, 4096, 131072));
-        import_mesh(file, store, io);
-        ChunkedMesh cm = ChunkedMesh::open(store, 1ull << 30);
-        SimplifyOptions o;
-        o.ratio = ratio;
-        const double t = now();
-        simplify(cm, nullptr, o);
-        const double dt = now() - t;
-        row(size, F, ratio, "meshpipe (store)", dt, cm.n_faces(),
-            compare_meshes(orig_view, cm, co));
+        std::optional<ChunkedMesh> cm;
+        const double dt = median_time(runs, [&] {
+          cm.reset();
+          fs::remove_all(store);
+          ImportOptions io;
+          io.chunk_faces = uint32_t(std::clamp<uint64_t>(F / 16, 4096, 131072));
+          import_mesh(file, store, io);
+          cm.emplace(ChunkedMesh::open(store, 1ull << 30));
+          SimplifyOptions o;
+          o.ratio = ratio;
+          const double t = now();
+          simplify(*cm, nullptr, o);
+          return now() - t;
+        });
+        row(size, F, ratio, "meshpipe (store)", dt, cm->n_faces(),
+            compare_meshes(orig_view, *cm, co));
+        cm.reset();
         fs::remove_all(store);
       }
     }

@@ -157,7 +157,7 @@ constexpr double kFitQuadric = 1.0;
 /// per kVerticesPerPart vertices (small enough for a part's collapses to stay in cache), at
 /// most kMaxParts (a power of two: kd halving). Their number depends on the mesh only, so the
 /// result does not depend on the threads.
-constexpr uint32_t kParts = 8, kMaxParts = 128;
+constexpr uint32_t kParts = 8, kMaxParts = 1024;
 constexpr size_t kVerticesPerPart = 16384;
 constexpr size_t kPartMinVertices = 50000;
 /// A batched pass considers at most this fraction of its candidates (cheapest first).
@@ -677,7 +677,7 @@ class Engine {
   }
 
   /// Every live triangle around u and v has all its vertices in part q.
-  bool within(uint32_t u, uint32_t v, uint8_t q) const {
+  bool within(uint32_t u, uint32_t v, uint16_t q) const {
     for (uint32_t w : {u, v})
       for (uint32_t t : tris_of(w))
         if (tri_alive_[t])
@@ -712,9 +712,9 @@ class Engine {
       tbb::parallel_for(uint32_t(0), parts_, [&](uint32_t q) {
         for (uint32_t i : mine[q]) {
           const BItem& it = order[i];
-          const uint8_t pv = part_[it.v];
+          const uint16_t pv = part_[it.v];
           if (pv == q && (touched_[it.u] == pass || touched_[it.v] == pass)) continue;
-          if (pv != q || !within(it.u, it.v, uint8_t(q))) {
+          if (pv != q || !within(it.u, it.v, uint16_t(q))) {
             deferred[q].push_back(i);
             continue;
           }
@@ -1066,7 +1066,7 @@ class Engine {
   bool greedy_ = false, record_ = false, cancelled_ = false;
   std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
   uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
-  HugeVector<uint8_t> part_;                // spatial part of each vertex (batched passes)
+  HugeVector<uint16_t> part_;               // spatial part of each vertex (batched passes)
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
