@@ -556,12 +556,17 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
 /// engine's quadrics, lists and candidates, the rebuilt mesh), rounded up.
 constexpr uint64_t kWorkBytesPerFace = 1024;
 
-/// Chunks whose error curves are recorded in a pass (beyond this, an even sample).
-constexpr uint32_t kCurveChunks = 64;
+/// Up to this many chunks in a pass, the error curves of all of them are recorded; beyond, of
+/// an even sample of kCurveSample chunks (a curve run costs about as much as the chunk's own
+/// run, so a pass over many chunks costs little more than one run of each).
+constexpr uint32_t kCurveChunks = 64, kCurveSample = 16;
 
 /// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
+/// `final_aim`: the pass aims at the run's goal (else at a stop on the way, which a later pass
+/// trims exactly: a sample of curves is enough).
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
-                        uint64_t goal, SimplifyResult& res, const ProgressFn& progress) {
+                        uint64_t goal, bool final_aim, SimplifyResult& res,
+                        const ProgressFn& progress) {
   const auto pt = Clock::now();
   SimplifyPass pass;
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
@@ -592,8 +597,8 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   // Error curves: of every chunk when there are few, else of an even sample of them (whose
   // faces stand for all), so that a pass over thousands of chunks simplifies each chunk once.
   std::vector<uint32_t> sample;
-  const bool sampled = L > kCurveChunks;
-  for (uint32_t c = 0; c < L; c += sampled ? (L + kCurveChunks - 1) / kCurveChunks : 1)
+  const bool sampled = L > kCurveChunks || (!final_aim && L > kCurveSample);
+  for (uint32_t c = 0; c < L; c += sampled ? (L + kCurveSample - 1) / kCurveSample : 1)
     sample.push_back(c);
   std::atomic<uint64_t> sample_faces{0};
   tbb::parallel_for(size_t(0), sample.size(), [&](size_t i) {
@@ -760,7 +765,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     uint64_t pass_goal = goal;
     if (aim_double && mesh.n_chunks() > 1 && fits(3 * goal) && mesh.n_faces() > 2 * goal)
       pass_goal = 2 * goal;
-    SimplifyPass ps = chunk_pass(mesh, sel, opt, pass_goal, res, p);
+    SimplifyPass ps = chunk_pass(mesh, sel, opt, pass_goal, pass_goal == goal, res, p);
     res.passes.push_back(ps);
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
     const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);
