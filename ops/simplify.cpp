@@ -255,9 +255,11 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
 }
 
 /// Simplify one chunk in place to `target` faces / `max_error`; returns the engine output
-/// (for its curve when `record`) and, if `apply`, replaces the chunk's mesh.
+/// (for its curve and steps when `record`) and, if `apply`, replaces the chunk's mesh.
+/// `replay`: the steps of a recorded run on this chunk as it is, redone instead of a new run.
 qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
-                           uint64_t target, double max_error, bool record, bool apply) {
+                           uint64_t target, double max_error, bool record, bool apply,
+                           const std::vector<qem::Step>* replay = nullptr) {
   std::vector<uint8_t> seam;
   std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
   Soup s = soup_of(ch.mesh);
@@ -265,7 +267,9 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
   L.target_faces = target;
   L.max_error = max_error;
   if (!apply) L.fit_iterations = 0;  // an error curve only
-  qem::Output out = qem::simplify(s.points, s.tris, locked, L, record, {}, &ch.mesh.positions());
+  qem::Output out =
+      replay ? qem::replay(s.points, s.tris, locked, L, *replay, &ch.mesh.positions())
+             : qem::simplify(s.points, s.tris, locked, L, record, {}, &ch.mesh.positions());
   if (apply) {
     std::vector<uint32_t> old_of_new;
     HalfedgeMesh m = rebuild(ch.mesh, s, out, seam, &old_of_new, nullptr);
@@ -556,6 +560,10 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
 /// engine's quadrics, lists and candidates, the rebuilt mesh), rounded up.
 constexpr uint64_t kWorkBytesPerFace = 1024;
 
+/// Memory of a recorded run's steps, per face of the chunk (a step per collapse, about one
+/// collapse per two faces), rounded up.
+constexpr double kStepBytesPerFace = 24;
+
 /// Up to this many chunks in a pass, the error curves of all of them are recorded; beyond, of
 /// an even sample of kCurveSample chunks (a curve run costs about as much as the chunk's own
 /// run, so a pass over many chunks costs little more than one run of each).
@@ -600,6 +608,13 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const bool sampled = L > kCurveChunks || (!final_aim && L > kCurveSample);
   for (uint32_t c = 0; c < L; c += sampled ? (L + kCurveSample - 1) / kCurveSample : 1)
     sample.push_back(c);
+  // The curve runs' steps are kept (about kStepBytesPerFace) where they fit a quarter of the
+  // budget: the chunk's own run then redoes them up to its stop instead of running again.
+  const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
+  const bool keep_steps =
+      budget == 0 || double(pass.faces_before) / L * double(sample.size()) * kStepBytesPerFace <=
+                         double(budget) / 4;
+  std::vector<std::vector<qem::Step>> steps(L);
   std::atomic<uint64_t> sample_faces{0};
   tbb::parallel_for(size_t(0), sample.size(), [&](size_t i) {
     const uint32_t c = sample[i];
@@ -607,7 +622,9 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
     before[c] = copy.mesh.n_faces();
     sample_faces += before[c];
     const uint64_t floor = uint64_t(double(before[c]) * frac / 8);
-    curves[c] = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false).curve;
+    qem::Output o = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false);
+    curves[c] = std::move(o.curve);
+    if (keep_steps) steps[c] = std::move(o.steps);
   });
   if (progress && !progress(0.3)) throw Cancelled();
   (void)p1;
@@ -669,7 +686,9 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
       [&](Chunk& ch) {
         const uint64_t target =
             sampled ? uint64_t(double(ch.mesh.n_faces()) * frac / 8) : keep[ch.id];
-        qem::Output o = simplify_chunk(ch, movable, opt, target, limit, false, true);
+        std::vector<qem::Step> st = std::move(steps[ch.id]);
+        qem::Output o = simplify_chunk(ch, movable, opt, target, limit, false, true,
+                                       st.empty() ? nullptr : &st);
         collapses += o.collapses;
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);

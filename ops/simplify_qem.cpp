@@ -27,6 +27,7 @@
 #include <cmath>
 #include <cstring>
 #include <queue>
+#include <stdexcept>
 #include <tuple>
 
 namespace meshpipe::qem {
@@ -237,10 +238,43 @@ class Engine {
       out.curve.faces.push_back(faces_);
     }
     if (L_.fit_iterations > 0 && !cancelled_) fit(L_.fit_iterations);
-    out.faces = faces_;
-    out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
-    out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
-    return out;
+    return finish(out);
+  }
+
+  /// Redo recorded collapses (see qem::replay). In runs of steps that touch each vertex at
+  /// most once (as a batched pass does) on the compact lists, which stay valid for the
+  /// vertices the run has not touched, rebuilt between runs; once runs get short (the greedy
+  /// tail), on growing lists.
+  Output replay(const std::vector<Step>& steps) {
+    Output out;
+    uint32_t run = 1;
+    uint64_t in_run = 0;
+    const uint64_t short_run = std::max<uint64_t>(64, nt_ / 256);
+    for (const Step& st : steps) {
+      if (faces_ <= L_.target_faces || (L_.max_error > 0 && st.error > L_.max_error)) break;
+      if (st.u >= nv_ || st.v >= nv_ || st.u == st.v || !vert_alive_[st.u] || !vert_alive_[st.v])
+        throw std::logic_error("qem::replay: the steps were recorded on another input");
+      if (!greedy_ && (touched_[st.u] == run || touched_[st.v] == run)) {
+        build_lists();
+        if (in_run < short_run) {
+          to_greedy_lists();
+        } else {
+          ++run;
+          in_run = 0;
+        }
+      }
+      if (greedy_) {
+        do_collapse(st.u, st.v, st.p);
+      } else {
+        touched_[st.u] = touched_[st.v] = run;
+        faces_ -= collapse_batched(st.u, st.v, st.p);
+        ++in_run;
+      }
+      ++out.collapses;
+      out.max_error = std::max<double>(out.max_error, st.error);
+    }
+    if (L_.fit_iterations > 0) fit(L_.fit_iterations);
+    return finish(out);
   }
 
  private:
@@ -531,8 +565,16 @@ class Engine {
     greedy_ = was_greedy;
   }
 
-  /// Count a collapse done (and sample the error curve).
+  Output& finish(Output& out) {
+    out.faces = faces_;
+    out.vertex_alive.assign(vert_alive_.begin(), vert_alive_.end());
+    out.face_alive.assign(tri_alive_.begin(), tri_alive_.end());
+    return out;
+  }
+
+  /// Count a collapse done (and sample the error curve, and record the step).
   void note_collapse(Output& out, const Cand& c) {
+    if (record_) out.steps.push_back(Step{c.p, c.u, c.v, round_up(c.error)});
     ++out.collapses;
     out.max_error = std::max(out.max_error, c.error);
     if (record_ && ++since_sample_ >= sample_every_) {
@@ -751,6 +793,11 @@ class Engine {
       faces_ -= r;
       Cand c;
       c.error = order[i].error;
+      // the one of the two that is gone went into the other, which stays where the collapse
+      // put it for the rest of the pass (a touched vertex is not collapsed again in it)
+      c.u = vert_alive_[order[i].u] ? order[i].v : order[i].u;
+      c.v = c.u == order[i].u ? order[i].v : order[i].u;
+      c.p = P_[c.v];
       note_collapse(out, c);
     }
     return all.size();
@@ -1092,6 +1139,13 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
                 const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
   Engine e(points, triangles, locked, limits, input);
   return e.run(record_curve, cancelled);
+}
+
+Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+              const std::vector<uint8_t>& locked, const Limits& limits,
+              const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+  Engine e(points, triangles, locked, limits, input);
+  return e.replay(steps);
 }
 
 }  // namespace meshpipe::qem

@@ -30,12 +30,20 @@ struct Curve {
   uint64_t faces_at(double e, uint64_t faces_before) const;
 };
 
+/// One collapse of a run: vertex u went into v, which moved to p.
+struct Step {
+  Vec3 p;
+  uint32_t u = 0, v = 0;
+  float error = 0;  ///< the collapse's error, rounded up
+};
+
 struct Output {
   std::vector<uint8_t> vertex_alive;  ///< per input vertex
   std::vector<uint8_t> face_alive;    ///< per input triangle
   uint64_t faces = 0, collapses = 0;
   double max_error = 0;
   Curve curve;
+  std::vector<Step> steps;  ///< every collapse, in an order that redoes the run (when recorded)
 };
 
 /// Simplify in place: `points` are moved, triangles rewired (a removed vertex's triangles
@@ -51,5 +59,15 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
                 const std::function<bool()>& cancelled = {},
                 const std::vector<Vec3>* input = nullptr);
+
+/// Redo the first collapses of a recorded run (`steps` of simplify() with record_curve) on
+/// the same input it was given (points, triangles and locks as they were): up to
+/// `limits.target_faces` faces, or to the first step over `limits.max_error` (if set); then
+/// the fitting, as `limits` says. A run to a deep floor, recorded, then redone to the target
+/// costs about one run where two runs would be needed.
+/// @param input  as for simplify()
+Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+              const std::vector<uint8_t>& locked, const Limits& limits,
+              const std::vector<Step>& steps, const std::vector<Vec3>* input = nullptr);
 
 }  // namespace meshpipe::qem

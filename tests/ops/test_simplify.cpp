@@ -19,6 +19,7 @@
 #include "ops/compare.h"
 #include "ops/select.h"
 #include "ops/simplify.h"
+#include "ops/simplify_qem.h"
 #include "ops_test_util.h"
 #include "tools/synth.h"
 
@@ -447,5 +448,96 @@ TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
     EXPECT_EQ(boundary_edges(m), 1000u);  // every rim edge of the 250 x 250 grid
     EXPECT_EQ(boundary_loops(m), 1u);
     EXPECT_TRUE(m.check_topology().ok());
+  }
+}
+
+// The chunk passes record a deep run's steps for the error curves and redo them up to each
+// chunk's stop: all the steps must give the recorded run's mesh bit for bit, a prefix a valid
+// mesh at the stop.
+TEST(Simplify, RecordedStepsRedoTheRunExactly) {
+  SynthOptions so;
+  so.faces = 120000;  // batched passes in parallel parts, then the greedy tail
+  so.holes = 0;
+  so.seed = 5;
+  const std::string ply = tmp("replay.ply");
+  {
+    PlyWriter w(ply);
+    synthesize_scan(w, so);
+  }
+  const HalfedgeMesh mesh = load_mesh(ply).mesh;
+  fs::remove(ply);
+  auto triangles = [](const HalfedgeMesh& m) {
+    std::vector<std::array<uint32_t, 3>> t;
+    for (Face f : m.faces()) {
+      std::vector<uint32_t> c;
+      for (Vertex v : m.vertices(f)) c.push_back(v.idx());
+      if (c.size() == 3) t.push_back({c[0], c[1], c[2]});
+    }
+    return t;
+  };
+  const std::vector<std::array<uint32_t, 3>> tris = triangles(mesh);
+  ASSERT_EQ(tris.size(), mesh.n_faces());
+  const std::vector<uint8_t> locked(mesh.vertices_size(), 0);
+  qem::Limits L;
+  L.target_faces = tris.size() / 20;
+  std::vector<Vec3> pa = mesh.positions();
+  auto ta = tris;
+  const qem::Output a = qem::simplify(pa, ta, locked, L, true);
+  ASSERT_EQ(a.steps.size(), a.collapses);
+  ASSERT_LE(a.faces, L.target_faces);
+  {  // all the steps: the same mesh
+    std::vector<Vec3> pb = mesh.positions();
+    auto tb = tris;
+    qem::Limits all = L;
+    all.target_faces = 0;
+    const qem::Output b = qem::replay(pb, tb, locked, all, a.steps);
+    EXPECT_EQ(b.collapses, a.collapses);
+    EXPECT_EQ(b.faces, a.faces);
+    ASSERT_EQ(b.face_alive, a.face_alive);
+    ASSERT_EQ(b.vertex_alive, a.vertex_alive);
+    for (size_t t = 0; t < tris.size(); ++t) {
+      if (a.face_alive[t]) {
+        ASSERT_EQ(tb[t], ta[t]) << t;
+      }
+    }
+    for (size_t v = 0; v < pa.size(); ++v) {
+      if (a.vertex_alive[v]) {
+        ASSERT_EQ(pb[v], pa[v]) << v;
+      }
+    }
+  }
+  {  // a prefix, with the fitting: at the stop, a closed valid mesh
+    std::vector<Vec3> pc = mesh.positions();
+    auto tc = tris;
+    qem::Limits part = L;
+    part.target_faces = tris.size() / 4;
+    part.fit_iterations = 2;
+    const qem::Output c = qem::replay(pc, tc, locked, part, a.steps, &mesh.positions());
+    EXPECT_LE(c.faces, part.target_faces);
+    EXPECT_GE(c.faces + 2, part.target_faces);
+    HalfedgeMesh m;
+    std::vector<uint32_t> id(pc.size(), ~0u);
+    for (size_t v = 0; v < pc.size(); ++v)
+      if (c.vertex_alive[v]) id[v] = m.add_vertex(pc[v]).idx();
+    std::vector<uint64_t> off{0}, ind;
+    for (size_t t = 0; t < tc.size(); ++t)
+      if (c.face_alive[t]) {
+        for (uint32_t x : tc[t]) {
+          ASSERT_NE(id[x], ~0u);
+          ind.push_back(id[x]);
+        }
+        off.push_back(ind.size());
+      }
+    m.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+    EXPECT_EQ(m.n_faces(), c.faces);
+    EXPECT_TRUE(m.check_topology().ok());
+    EXPECT_EQ(boundary_edges(m), 0u);
+  }
+  {  // steps of another input are refused
+    HalfedgeMesh g = grid(4);
+    std::vector<Vec3> pg = g.positions();
+    auto tg = triangles(g);
+    EXPECT_THROW(qem::replay(pg, tg, std::vector<uint8_t>(pg.size(), 0), qem::Limits{}, a.steps),
+                 std::logic_error);
   }
 }
