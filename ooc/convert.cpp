@@ -43,20 +43,6 @@ class ForwardingSink : public MeshSink {
   std::optional<uint64_t> nv_, nf_;
 };
 
-/// Peeks at the header only: reading stops after begin().
-class HeaderProbe : public MeshSink {
- public:
-  struct Done {};
-  void begin(const StreamHeader& h) override {
-    header = h;
-    throw Done();
-  }
-  void vertices(const VertexBatch&) override {}
-  void faces(const FaceBatch&) override {}
-  void end(const ReadStats&) override {}
-  StreamHeader header;
-};
-
 }  // namespace
 
 ConvertReport convert_file(const std::string& in, const std::string& out,
@@ -65,14 +51,10 @@ ConvertReport convert_file(const std::string& in, const std::string& out,
   ConvertReport r;
   std::optional<uint64_t> nv, nf;
   if (format_from_path(out) == FileFormat::Ply) {
-    HeaderProbe probe;
     ReadOptions quiet = read_options;
     quiet.progress = nullptr;
-    try {
-      read_stream(in, probe, quiet);
-    } catch (const HeaderProbe::Done&) {
-    }
-    if (!probe.header.vertex_count || !probe.header.face_count) {
+    const StreamHeader header = read_header(in, quiet);
+    if (!header.vertex_count || !header.face_count) {
       CountingSink counter;
       read_stream(in, counter, quiet);
       nv = counter.vertices_;

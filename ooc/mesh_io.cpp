@@ -33,6 +33,35 @@ ReadStats read_stream(const std::string& path, MeshSink& sink, const ReadOptions
   return {};
 }
 
+namespace {
+
+/// Keeps the header; reading stops after begin().
+class HeaderProbe : public MeshSink {
+ public:
+  struct Done {};
+  void begin(const StreamHeader& h) override {
+    header = h;
+    throw Done();
+  }
+  void vertices(const VertexBatch&) override {}
+  void faces(const FaceBatch&) override {}
+  void end(const ReadStats&) override {}
+  StreamHeader header;
+};
+
+}  // namespace
+
+StreamHeader read_header(const std::string& path, const ReadOptions& options) {
+  HeaderProbe probe;
+  ReadOptions quiet = options;
+  quiet.progress = nullptr;
+  try {
+    read_stream(path, probe, quiet);
+  } catch (const HeaderProbe::Done&) {
+  }
+  return probe.header;
+}
+
 LoadResult load_mesh(const std::string& path, const ReadOptions& options) {
   LoadResult r;
   MeshBuilder builder(r.mesh);

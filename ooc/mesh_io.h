@@ -21,6 +21,11 @@ FileFormat format_from_path(const std::string& path);
 /// @throws FormatError (malformed file, naming file and line/byte), IoError (cannot read)
 ReadStats read_stream(const std::string& path, MeshSink& sink, const ReadOptions& options = {});
 
+/// The header of the file at `path` (counts where the format declares them: PLY, binary STL;
+/// an OBJ's are unknown), read without the body.
+/// @throws as read_stream() does on a malformed header
+StreamHeader read_header(const std::string& path, const ReadOptions& options = {});
+
 /// A mesh read from a file, with what reading and building it found.
 struct LoadResult {
   HalfedgeMesh mesh;

@@ -57,9 +57,10 @@ const char* kUsage =
     "      run a Python pipeline script with the meshpipe module (sys.argv = SCRIPT ARGS);\n"
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
-    "           [--lock-boundary] [--fit N] [--memory SIZE]\n"
+    "           [--lock-boundary] [--fit N] [--memory SIZE] [--tmp DIR]\n"
     "      quadric-error simplification; IN and OUT are both files or both stores (a store is\n"
-    "      simplified chunk by chunk within SIZE, seams locked and then regrouped); --fit N\n"
+    "      simplified chunk by chunk within SIZE, seams locked and then regrouped; a file too\n"
+    "      big for SIZE goes through a temporary store in DIR, default beside OUT); --fit N\n"
     "      rounds of fitting the vertices to the input at the end (default 2, 0 = off)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
     "      Metro-style symmetric surface distance between two files or stores: max\n"
@@ -331,8 +332,15 @@ void clone_store(const std::string& from, const std::string& to) {
   fs::copy_file(fs::path(from) / "manifest.json", fs::path(to) / "manifest.json");
 }
 
+/// Working memory of simplifying a mesh in memory, per face (the loaded mesh, the engine, the
+/// result; measured about 220 bytes at 1M-16M faces), with room to spare.
+constexpr uint64_t kInMemoryBytesPerFace = 320;
+/// The fewest bytes a face takes in a file whose header gives no count (an OBJ: "f a b c" and
+/// half a "v x y z" line), so that the face count is not underestimated.
+constexpr uint64_t kFileBytesPerFaceMin = 16;
+
 int cmd_simplify(int argc, char** argv) {
-  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "fit", "memory"},
+  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "fit", "memory", "tmp"},
                  {"lock-boundary", "stats"});
   if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
   const std::string &in = a.positional[0], &out = a.positional[1];
@@ -373,12 +381,48 @@ int cmd_simplify(int argc, char** argv) {
       throw UsageError(
           "simplify: IN and OUT must both be files or both stores (import or "
           "export first)");
-    LoadResult l = load_mesh(in);
-    r = simplify(l.mesh, nullptr, o);
-    removing_on_failure(out, [&] {
-      save_mesh(l.mesh, out);
-      return 0;
-    });
+    // In memory when the mesh and the engine's working set fit the budget; else out of core:
+    // imported into a temporary store, simplified and exported, each within the budget.
+    const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
+    const StreamHeader header = read_header(in);
+    const uint64_t faces =
+        header.face_count ? *header.face_count : fs::file_size(in) / kFileBytesPerFaceMin;
+    if (faces * kInMemoryBytesPerFace <= budget) {
+      LoadResult l = load_mesh(in);
+      r = simplify(l.mesh, nullptr, o);
+      removing_on_failure(out, [&] {
+        save_mesh(l.mesh, out);
+        return 0;
+      });
+    } else {
+      const fs::path dir =
+          a.options.count("tmp") ? fs::path(a.options["tmp"]) : fs::absolute(out).parent_path();
+      const std::string tmp =
+          (dir / (fs::path(out).filename().string() + ".tmp-" + std::to_string(getpid()) + ".mps"))
+              .string();
+      std::printf("%s: about %llu faces do not fit %.0f MiB in memory: out of core through %s\n",
+                  in.c_str(), (unsigned long long)faces, budget / 1048576.0, tmp.c_str());
+      try {
+        ImportOptions io;
+        io.memory_budget = budget;
+        io.progress = terminal_progress("importing");
+        import_mesh(in, tmp, io);
+        {
+          ChunkedMesh m = ChunkedMesh::open(tmp, budget / 10 * 6);
+          r = simplify(m, nullptr, o);
+          m.commit();
+        }
+        ExportOptions eo;
+        eo.memory_budget = budget;
+        eo.progress = terminal_progress("exporting");
+        removing_on_failure(out, [&] { return export_store(tmp, out, eo); });
+      } catch (...) {
+        std::error_code ec;
+        fs::remove_all(tmp, ec);
+        throw;
+      }
+      fs::remove_all(tmp);
+    }
   }
   std::printf(
       "%s -> %s: %llu -> %llu faces, %llu -> %llu vertices, %llu collapses, max collapse "

@@ -87,6 +87,26 @@ def test_cli_simplify_and_compare(tmp_path):
 
 
 @needs_bunny
+def test_cli_simplify_a_file_too_big_for_the_budget_goes_out_of_core(tmp_path):
+    # 69k faces do not fit 8 MiB in memory: imported into a temporary store beside the
+    # output, simplified chunk by chunk, exported; the temporary store is gone after
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if not exe:
+        pytest.skip("no meshpipe executable")
+    out = tmp_path / "b10.ply"
+    r = subprocess.run([exe, "simplify", BUNNY, str(out), "--ratio", "0.1", "--memory", "8M"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "out of core" in r.stdout
+    assert abs(mp.load(str(out)).n_faces() - 6945) <= 70
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b10.ply"]
+    r = subprocess.run([exe, "compare", BUNNY, str(out), "--samples", "200000"],
+                       capture_output=True, text=True)
+    line = [x for x in r.stdout.splitlines() if x.startswith("symmetric")][0]
+    assert 0 < float(line.split("max")[1].split("(")[1].split("%")[0]) < 0.5
+
+
+@needs_bunny
 def test_fit_iterations_moves_only_free_vertices():
     # fitting on (the default) moves the free vertices; off keeps the quadric placements;
     # either way the locked rim stays bit for bit
