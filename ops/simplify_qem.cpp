@@ -308,7 +308,10 @@ class Engine {
   /// The triangles of w (dead ones included: check tri_alive_): the compact lists of the
   /// batched passes, or the greedy's growing lists.
   Span tris_of(uint32_t w) const {
-    if (greedy_) return {vtris_[w].data(), vtris_[w].data() + vtris_[w].size()};
+    if (greedy_) {
+      const std::vector<uint32_t>& l = vtris_[gslot_[w]];
+      return {l.data(), l.data() + l.size()};
+    }
     return {vt_.data() + vt_off_[w], vt_.data() + vt_off_[w + 1]};
   }
 
@@ -328,11 +331,21 @@ class Engine {
 
   /// Switch to per-vertex growing lists of the live triangles (from the current compact
   /// lists), for the greedy queue.
+  /// (One list per vertex that has triangles, through gslot_; slot 0 is the empty list of the
+  /// others: the greedy tail touches few vertices, and a list per input vertex would be the
+  /// largest array of the run.)
   void to_greedy_lists() {
-    vtris_.assign(nv_, {});
+    gslot_.assign(nv_, 0);
+    size_t n = 1;
+    for (uint32_t v = 0; v < nv_; ++v) n += vt_off_[v + 1] > vt_off_[v];
+    vtris_.clear();
+    vtris_.reserve(n);
+    vtris_.emplace_back();
     for (uint32_t v = 0; v < nv_; ++v)
-      if (vt_off_[v + 1] > vt_off_[v])
-        vtris_[v].assign(vt_.begin() + vt_off_[v], vt_.begin() + vt_off_[v + 1]);
+      if (vt_off_[v + 1] > vt_off_[v]) {
+        gslot_[v] = uint32_t(vtris_.size());
+        vtris_.emplace_back(vt_.begin() + vt_off_[v], vt_.begin() + vt_off_[v + 1]);
+      }
     HugeVector<uint32_t>().swap(vt_);
     HugeVector<uint32_t>().swap(fill_);
     greedy_ = true;
@@ -845,7 +858,7 @@ class Engine {
       for (uint32_t a = 0; a < nv_; ++a) {
         if (!vert_alive_[a]) continue;
         nbr.clear();
-        for (uint32_t t : vtris_[a])
+        for (uint32_t t : tris_of(a))
           for (uint32_t x : T_[t])
             if (x > a) nbr.push_back(x);
         std::sort(nbr.begin(), nbr.end());
@@ -1043,7 +1056,12 @@ class Engine {
     std::vector<Vec3> moved_samples;
     Cone removed_cone;
     bool have_removed_cone = false;
-    for (uint32_t t : vtris_[u]) {
+    if (gslot_[v] == 0) {  // a list of its own (before taking references into vtris_)
+      gslot_[v] = uint32_t(vtris_.size());
+      vtris_.emplace_back();
+    }
+    std::vector<uint32_t>& lv = vtris_[gslot_[v]];
+    for (uint32_t t : vtris_[gslot_[u]]) {
       if (!tri_alive_[t]) continue;
       if (has(t, v)) {
         tri_alive_[t] = 0;
@@ -1061,13 +1079,13 @@ class Engine {
       } else {
         for (auto& x : T_[t])
           if (x == u) x = v;
-        vtris_[v].push_back(t);
+        lv.push_back(t);
       }
     }
-    std::vector<uint32_t>().swap(vtris_[u]);
+    if (gslot_[u] != 0) std::vector<uint32_t>().swap(vtris_[gslot_[u]]);
     absorb(u, v, p);
     // drop dead triangles from v's list; update cones and samples of the faces around v
-    auto& vt = vtris_[v];
+    auto& vt = lv;
     vt.erase(std::remove_if(vt.begin(), vt.end(), [&](uint32_t t) { return !tri_alive_[t]; }),
              vt.end());
     if (!cones_.empty())
@@ -1109,7 +1127,8 @@ class Engine {
   HugeVector<uint32_t> stamp_, mark_, touched_;
   uint32_t epoch_ = 0;
   HugeVector<uint32_t> vt_off_, vt_, fill_;   // compact lists (batched passes)
-  std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy)
+  std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy), by gslot_
+  HugeVector<uint32_t> gslot_;                // each vertex's list in vtris_ (0: empty)
   bool greedy_ = false, record_ = false, cancelled_ = false;
   std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
   uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
