@@ -23,6 +23,7 @@
 #include <Eigen/Dense>
 
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_invoke.h>
 #include <algorithm>
 #include <cmath>
 #include <cstring>
@@ -316,17 +317,39 @@ class Engine {
   }
 
   /// Compact vertex -> live triangle lists (counting sort).
+  /// (The two halves of the triangles are counted and filled at once, each with its own
+  /// counters; the first half's triangles come first in every list: the serial order.)
   void build_lists() {
+    const uint32_t mid = uint32_t(nt_ / 2);
     vt_off_.assign(nv_ + 1, 0);
-    for (uint32_t t = 0; t < nt_; ++t)
-      if (tri_alive_[t])
-        for (uint32_t v : T_[t]) ++vt_off_[v + 1];
-    for (size_t v = 0; v < nv_; ++v) vt_off_[v + 1] += vt_off_[v];
-    vt_.resize(vt_off_[nv_]);
-    fill_.assign(vt_off_.begin(), vt_off_.end() - 1);
-    for (uint32_t t = 0; t < nt_; ++t)
-      if (tri_alive_[t])
-        for (uint32_t v : T_[t]) vt_[fill_[v]++] = t;
+    fill_.assign(nv_, 0);
+    auto count = [&](uint32_t b, uint32_t e, uint32_t* n) {
+      for (uint32_t t = b; t < e; ++t)
+        if (tri_alive_[t])
+          for (uint32_t v : T_[t]) ++n[v];
+    };
+    tbb::parallel_invoke([&] { count(0, mid, vt_off_.data() + 1); },
+                         [&] { count(mid, uint32_t(nt_), fill_.data()); });
+    // vt_off_[v + 1] holds v's count in the first half, fill_[v] in the second: offsets, and
+    // where each half starts in each list
+    fill2_.resize(nv_);
+    uint32_t run = 0;
+    for (size_t v = 0; v < nv_; ++v) {
+      const uint32_t a = vt_off_[v + 1], b = fill_[v];
+      vt_off_[v] = run;
+      fill2_[v] = run;
+      fill_[v] = run + a;
+      run += a + b;
+    }
+    vt_off_[nv_] = run;
+    vt_.resize(run);
+    auto put = [&](uint32_t b, uint32_t e, uint32_t* at) {
+      for (uint32_t t = b; t < e; ++t)
+        if (tri_alive_[t])
+          for (uint32_t v : T_[t]) vt_[at[v]++] = t;
+    };
+    tbb::parallel_invoke([&] { put(0, mid, fill2_.data()); },
+                         [&] { put(mid, uint32_t(nt_), fill_.data()); });
   }
 
   /// Switch to per-vertex growing lists of the live triangles (from the current compact
@@ -348,6 +371,7 @@ class Engine {
       }
     HugeVector<uint32_t>().swap(vt_);
     HugeVector<uint32_t>().swap(fill_);
+    HugeVector<uint32_t>().swap(fill2_);
     greedy_ = true;
   }
 
@@ -1126,9 +1150,9 @@ class Engine {
   HugeVector<uint8_t> locked_, seam_, boundary_, tri_alive_, vert_alive_;
   HugeVector<uint32_t> stamp_, mark_, touched_;
   uint32_t epoch_ = 0;
-  HugeVector<uint32_t> vt_off_, vt_, fill_;   // compact lists (batched passes)
-  std::vector<std::vector<uint32_t>> vtris_;  // growing lists (greedy), by gslot_
-  HugeVector<uint32_t> gslot_;                // each vertex's list in vtris_ (0: empty)
+  HugeVector<uint32_t> vt_off_, vt_, fill_, fill2_;  // compact lists (batched passes)
+  std::vector<std::vector<uint32_t>> vtris_;         // growing lists (greedy), by gslot_
+  HugeVector<uint32_t> gslot_;                       // each vertex's list in vtris_ (0: empty)
   bool greedy_ = false, record_ = false, cancelled_ = false;
   std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
   uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
