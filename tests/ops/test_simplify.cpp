@@ -53,6 +53,18 @@ HalfedgeMesh simplified_bunny(const SimplifyOptions& o) {
   return m;
 }
 
+/// A closed scan-like mesh of about `faces` faces (tools/synth), built in memory.
+HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
+  SynthOptions so;
+  so.faces = faces;
+  so.holes = 0;
+  so.seed = seed;
+  HalfedgeMesh m;
+  MeshBuilder b(m);
+  synthesize_scan(b, so);
+  return m;
+}
+
 HalfedgeMesh grid(int n, double size = 1.0) {
   HalfedgeMesh m;
   std::vector<Vertex> v;
@@ -357,16 +369,8 @@ TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
 }
 
 TEST(Simplify, LargeMeshesRunInParallelPartsStayClosedAndDoNotDependOnThreads) {
-  SynthOptions so;
-  so.faces = 260000;  // batched passes in spatial parts (above 50k vertices)
-  so.holes = 0;
-  so.seed = 9;
-  const std::string ply = tmp("large.ply");
-  {
-    PlyWriter w(ply);
-    synthesize_scan(w, so);
-  }
-  const HalfedgeMesh original = load_mesh(ply).mesh;
+  // batched passes in spatial parts (above 50k vertices)
+  const HalfedgeMesh original = closed_scan(260000, 9);
   for (double ratio : {0.05, 0.3}) {
     HalfedgeMesh m = original;
     SimplifyOptions o;
@@ -396,7 +400,6 @@ TEST(Simplify, LargeMeshesRunInParallelPartsStayClosedAndDoNotDependOnThreads) {
       ASSERT_EQ(a, b);
     }
   }
-  fs::remove(ply);
 }
 
 TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
@@ -455,17 +458,7 @@ TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
 // chunk's stop: all the steps must give the recorded run's mesh bit for bit, a prefix a valid
 // mesh at the stop.
 TEST(Simplify, RecordedStepsRedoTheRunExactly) {
-  SynthOptions so;
-  so.faces = 120000;  // batched passes in parallel parts, then the greedy tail
-  so.holes = 0;
-  so.seed = 5;
-  const std::string ply = tmp("replay.ply");
-  {
-    PlyWriter w(ply);
-    synthesize_scan(w, so);
-  }
-  const HalfedgeMesh mesh = load_mesh(ply).mesh;
-  fs::remove(ply);
+  const HalfedgeMesh mesh = closed_scan(120000, 5);  // batched in parts, then the greedy tail
   auto triangles = [](const HalfedgeMesh& m) {
     std::vector<std::array<uint32_t, 3>> t;
     for (Face f : m.faces()) {
