@@ -173,9 +173,8 @@ void ChunkedMesh::regroup(
   for (uint32_t g = 0; g < G; ++g)
     if (first[g + 1] <= first[g]) throw InvalidArgument("regroup: an empty group");
   auto build = [&](uint32_t g, const std::function<Chunk(uint32_t)>& get) {
-    std::vector<Chunk> held;
-    held.reserve(first[g + 1] - first[g]);
-    for (uint32_t c = first[g]; c < first[g + 1]; ++c) held.push_back(get(c));
+    std::vector<Chunk> held(first[g + 1] - first[g]);  // read (decoded) in parallel
+    tbb::parallel_for(first[g], first[g + 1], [&](uint32_t c) { held[c - first[g]] = get(c); });
     std::vector<const Chunk*> ptrs;
     for (auto& c : held) ptrs.push_back(&c);
     Chunk out = merge(ptrs, g);

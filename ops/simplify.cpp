@@ -420,12 +420,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     bool operator<(const Ref& o) const { return std::tie(g, k, l) < std::tie(o.g, o.k, o.l); }
   };
   std::vector<Ref> refs;
-  size_t nf = 0;
-  for (uint32_t k = 0; k < ms.size(); ++k) {
+  for (uint32_t k = 0; k < ms.size(); ++k)
     for (Vertex v : ms[k]->mesh.vertices())
       refs.push_back({ms[k]->global_ids[v.idx()], k, v.idx()});
-    nf += ms[k]->mesh.n_faces();
-  }
   tbb::parallel_sort(refs.begin(), refs.end());
   std::vector<std::vector<uint32_t>> local_new(ms.size());
   std::vector<VertexProperty<int>> lock_props(ms.size());
@@ -452,19 +449,29 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     local_new[r.k][r.l] = n;
     if (lock_props[r.k] && lock_props[r.k][v]) locked[n] = 1;
   }
+  // the members' triangles, in member order, each member filling its own range in parallel
   std::vector<std::pair<uint32_t, uint32_t>> fsrc;  // (member, face) of each triangle
-  s.tris.reserve(nf);
-  fsrc.reserve(nf);
-  std::vector<uint32_t> corner;
-  for (uint32_t k = 0; k < ms.size(); ++k)
+  std::vector<size_t> tri_first(ms.size() + 1, 0);
+  tbb::parallel_for(size_t(0), ms.size(), [&](size_t k) {
+    size_t n = 0;
+    for (Face f : ms[k]->mesh.faces()) n += ms[k]->mesh.valence(f) - 2;
+    tri_first[k + 1] = n;
+  });
+  for (size_t k = 0; k < ms.size(); ++k) tri_first[k + 1] += tri_first[k];
+  s.tris.resize(tri_first.back());
+  fsrc.resize(tri_first.back());
+  tbb::parallel_for(size_t(0), ms.size(), [&](size_t k) {
+    std::vector<uint32_t> corner;
+    size_t i = tri_first[k];
     for (Face f : ms[k]->mesh.faces()) {
       corner.clear();
       for (Vertex v : ms[k]->mesh.vertices(f)) corner.push_back(local_new[k][v.idx()]);
-      for (size_t j = 1; j + 1 < corner.size(); ++j) {
-        s.tris.push_back({corner[0], corner[j], corner[j + 1]});
-        fsrc.emplace_back(k, f.idx());
+      for (size_t j = 1; j + 1 < corner.size(); ++j, ++i) {
+        s.tris[i] = {corner[0], corner[j], corner[j + 1]};
+        fsrc[i] = {uint32_t(k), f.idx()};
       }
     }
+  });
   qem::Limits L = limits_of(opt);
   L.target_faces = goal;
   L.lock_boundary = opt.lock_boundary;
