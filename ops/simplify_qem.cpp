@@ -404,21 +404,31 @@ class Engine {
     std::vector<std::vector<std::pair<uint64_t, uint32_t>>> found(nb);
     tbb::parallel_for(uint32_t(0), nb, [&](uint32_t blk) {
       const uint32_t end = uint32_t(std::min<size_t>(nv_, size_t(blk + 1) * kBlock));
-      for (uint32_t a = blk * kBlock; a < end; ++a)
+      // a's edges from its triangles' corners: (b, corner code, b follows a); an edge's
+      // count of triangles is how often b appears
+      std::vector<std::array<uint32_t, 3>> ends;
+      for (uint32_t a = blk * kBlock; a < end; ++a) {
+        ends.clear();
         for (uint32_t t : tris_of(a)) {
+          if (!tri_alive_[t]) continue;
           const auto& x = T_[t];
-          const int k = x[0] == a ? 0 : x[1] == a ? 1 : 2;
-          const uint32_t next = x[(k + 1) % 3], prev = x[(k + 2) % 3];
-          for (uint32_t b : {next, prev}) {
-            const int n = shared_triangles(a, b);
-            if (n == 1) {
-              boundary_[a] = 1;
-              if (b == next) found[blk].emplace_back(key(a, b), t * 3 + k);
-            } else if (n > 2) {
-              locked_[a] = 1;
-            }
-          }
+          const uint32_t k = x[0] == a ? 0 : x[1] == a ? 1 : 2;
+          ends.push_back({x[(k + 1) % 3], t * 3 + k, 1});
+          ends.push_back({x[(k + 2) % 3], t * 3 + k, 0});
         }
+        std::sort(ends.begin(), ends.end());
+        for (size_t i = 0; i < ends.size();) {
+          size_t j = i + 1;
+          while (j < ends.size() && ends[j][0] == ends[i][0]) ++j;
+          if (j - i == 1) {
+            boundary_[a] = 1;
+            if (ends[i][2]) found[blk].emplace_back(key(a, ends[i][0]), ends[i][1]);
+          } else if (j - i > 2) {
+            locked_[a] = 1;
+          }
+          i = j;
+        }
+      }
     });
     for (auto& f : found) boundary_edges_.insert(boundary_edges_.end(), f.begin(), f.end());
     std::sort(boundary_edges_.begin(), boundary_edges_.end());
