@@ -33,13 +33,7 @@ std::string bunny() {
   return test::bunny_path();
 }
 std::string import_store(const std::string& in, const std::string& name, uint32_t chunk_faces) {
-  std::string store = tmp(name);
-  fs::remove_all(store);
-  ImportOptions o;
-  o.chunk_faces = chunk_faces;
-  o.memory_budget = 64 << 20;
-  import_mesh(in, store, o);
-  return store;
+  return test::import_test_store(in, tmp(name), chunk_faces);
 }
 
 using Key = std::vector<uint64_t>;

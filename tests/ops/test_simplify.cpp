@@ -37,13 +37,7 @@ std::string bunny() {
 
 /// A fresh store of `input` in chunks of about `chunk_faces` faces; returns its path.
 std::string import_store(const std::string& input, const std::string& name, uint32_t chunk_faces) {
-  const std::string store = tmp(name);
-  fs::remove_all(store);
-  ImportOptions io;
-  io.chunk_faces = chunk_faces;
-  io.memory_budget = 64 << 20;
-  import_mesh(input, store, io);
-  return store;
+  return test::import_test_store(input, tmp(name), chunk_faces);
 }
 
 /// The bunny simplified in memory with `o`.
