@@ -420,6 +420,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     bool operator<(const Ref& o) const { return std::tie(g, k, l) < std::tie(o.g, o.k, o.l); }
   };
   std::vector<Ref> refs;
+  size_t copies = 0;
+  for (const Chunk* c : ms) copies += c->mesh.n_vertices();
+  refs.reserve(copies);
   for (uint32_t k = 0; k < ms.size(); ++k)
     for (Vertex v : ms[k]->mesh.vertices())
       refs.push_back({ms[k]->global_ids[v.idx()], k, v.idx()});
@@ -434,6 +437,11 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
   std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local) of each vertex
   std::vector<uint64_t> gids;
   std::vector<uint8_t> locked, isolated;
+  vsrc.reserve(copies);  // (at most one vertex per copy)
+  s.points.reserve(copies);
+  gids.reserve(copies);
+  locked.reserve(copies);
+  isolated.reserve(copies);
   for (size_t i = 0; i < refs.size(); ++i) {
     const Ref& r = refs[i];
     const HalfedgeMesh& m = ms[r.k]->mesh;
