@@ -658,13 +658,27 @@ class Engine {
       for (uint32_t a = blk * kBlock; a < end; ++a) {
         if (!vert_alive_[a] || (pass > 1 && touched_[a] != last_pass)) continue;
         nbr.clear();
-        for (uint32_t t : tris_of(a))
-          if (tri_alive_[t])
-            for (uint32_t x : T_[t])
-              if (pass == 1 ? x > a : (x != a && (touched_[x] != last_pass || x > a)))
-                nbr.push_back(x);
-        std::sort(nbr.begin(), nbr.end());
-        nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
+        auto wanted = [&](uint32_t x) {
+          return pass == 1 ? x > a : (x != a && (touched_[x] != last_pass || x > a));
+        };
+        if (!boundary_[a] && !locked_[a]) {
+          // all of a's edges have two triangles (else it would be a boundary or locked
+          // vertex), consistently oriented: each neighbour follows a in exactly one
+          for (uint32_t t : tris_of(a))
+            if (tri_alive_[t]) {
+              const auto& x = T_[t];
+              const uint32_t nx = x[0] == a ? x[1] : x[1] == a ? x[2] : x[0];
+              if (wanted(nx)) nbr.push_back(nx);
+            }
+          std::sort(nbr.begin(), nbr.end());
+        } else {
+          for (uint32_t t : tris_of(a))
+            if (tri_alive_[t])
+              for (uint32_t x : T_[t])
+                if (wanted(x)) nbr.push_back(x);
+          std::sort(nbr.begin(), nbr.end());
+          nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
+        }
         Cand c;
         for (uint32_t x : nbr)
           if (evaluate(a, x, c))
