@@ -168,7 +168,8 @@ constexpr double kBatchFraction = 0.5;
 class Engine {
  public:
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
-         const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input)
+         const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input,
+         const uint32_t* input_map = nullptr)
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
     locked_.assign(locked.begin(), locked.end());
     locked_.resize(nv_, 0);
@@ -186,6 +187,7 @@ class Engine {
       for (uint32_t v = 0; v < nv_; ++v) parent_[v] = v;
       if (input && input->size() == nv_) {
         orig_ = input->data();
+        orig_map_ = input_map;
       } else {
         orig_copy_.assign(P_.begin(), P_.end());
         orig_ = orig_copy_.data();
@@ -520,10 +522,11 @@ class Engine {
                             s_tri[x] = ~0u;
                             if (!used0_[x]) continue;
                             double best = std::numeric_limits<double>::infinity(), w[3];
+                            const Vec3 o = orig(x);
                             auto look = [&](uint32_t t) {
                               const auto& c = T_[t];
-                              const double d = closest_point_barycentric(orig_[x], P_[c[0]],
-                                                                         P_[c[1]], P_[c[2]], w);
+                              const double d =
+                                  closest_point_barycentric(o, P_[c[0]], P_[c[1]], P_[c[2]], w);
                               if (d < best)
                                 best = d, s_tri[x] = t, s_w[x] = {float(w[1]), float(w[2])};
                             };
@@ -559,7 +562,7 @@ class Engine {
                   const double w1 = s_w[x][0], w2 = s_w[x][1], w0 = 1 - w1 - w2;
                   // relative to corner 0: the weights' rounding scales edges, not positions
                   const Vec3 q = P_[c[0]] + w1 * (P_[c[1]] - P_[c[0]]) + w2 * (P_[c[2]] - P_[c[0]]);
-                  const double a = k == 0 ? w0 : k == 1 ? w1 : w2, r = n.dot(orig_[x] - q);
+                  const double a = k == 0 ? w0 : k == 1 ? w1 : w2, r = n.dot(orig(x) - q);
                   M[0] += a * a * n.x() * n.x(), M[1] += a * a * n.x() * n.y();
                   M[2] += a * a * n.x() * n.z(), M[3] += a * a * n.y() * n.y();
                   M[4] += a * a * n.y() * n.z(), M[5] += a * a * n.z() * n.z();
@@ -1184,8 +1187,10 @@ class Engine {
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
-  HugeVector<uint32_t> parent_;  // the vertex each removed vertex went into (fitting)
-  const Vec3* orig_ = nullptr;   // the input positions (fitting): the caller's or orig_copy_
+  HugeVector<uint32_t> parent_;         // the vertex each removed vertex went into (fitting)
+  const Vec3* orig_ = nullptr;          // the input positions (fitting): the caller's or orig_copy_
+  const uint32_t* orig_map_ = nullptr;  // the caller's index of each vertex in orig_ (or none)
+  const Vec3& orig(uint32_t x) const { return orig_[orig_map_ ? orig_map_[x] : x]; }
   HugeVector<Vec3> orig_copy_;
   std::vector<uint8_t> used0_;  // vertices used by a triangle at the start (fitting)
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
@@ -1199,11 +1204,186 @@ class Engine {
   std::vector<Vec3> pts_;
 };
 
+/// Renumbering: vertices per occupied grid cell (about), the finest grid (2^bits a side).
+constexpr size_t kCellVertices = 64;
+constexpr int kMaxCellBits = 7;
+
+/// The engine's vertices renumbered in spatial order when the input numbers them far from it:
+/// by the cell of a cubic grid each lies in, the cells in Morton (Z) order, the input order
+/// kept within a cell; the triangles by the cell of their first corner. A collapse reads and
+/// writes the data of a few neighbouring vertices: in a spatial order they share cache lines
+/// and pages, in a random one every access is a miss (4M-face scan with its vertices shuffled,
+/// at 10%: 14.8 s -> 5.7 s; in scan-line order 4.4 s, and no faster renumbered). Two counting
+/// sorts, linear in the mesh.
+class Renumbering {
+ public:
+  /// Renumber (the caller's vectors are emptied; restore() refills them).
+  Renumbering(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& tris,
+              const std::vector<uint8_t>& locked) {
+    const uint32_t nv = uint32_t(points.size()), nt = uint32_t(tris.size());
+    constexpr uint32_t kUnused = ~0u;
+    std::vector<uint32_t> cell(nv, kUnused);
+    for (const auto& t : tris)
+      for (uint32_t v : t) cell[v] = 0;
+    BBox box;
+    size_t n_used = 0;
+    for (uint32_t v = 0; v < nv; ++v)
+      if (cell[v] == 0) box.add(points[v]), ++n_used;
+    // about kCellVertices vertices per occupied cell on a surface (cells ~ G^2)
+    int bits = 1;
+    while (bits < kMaxCellBits && (size_t(1) << (2 * (bits + 1))) * kCellVertices <= n_used) ++bits;
+    const uint32_t g = 1u << bits;
+    const Vec3 ext = box.max - box.min;
+    const double side = std::max({ext.x(), ext.y(), ext.z(), 1e-300});
+    const double scale = double(g) / side;
+    auto spread = [](uint32_t x) {  // the bits of x (up to 10) at every third position
+      x &= 0x3ff;
+      x = (x | (x << 16)) & 0x030000ff;
+      x = (x | (x << 8)) & 0x0300f00f;
+      x = (x | (x << 4)) & 0x030c30c3;
+      x = (x | (x << 2)) & 0x09249249;
+      return x;
+    };
+    tbb::parallel_for(
+        tbb::blocked_range<uint32_t>(0, nv, 16384), [&](const tbb::blocked_range<uint32_t>& r) {
+          for (uint32_t v = r.begin(); v != r.end(); ++v) {
+            if (cell[v] == kUnused) continue;
+            uint32_t c[3];
+            for (int k = 0; k < 3; ++k)
+              c[k] = uint32_t(
+                  std::clamp<double>((points[v][k] - box.min[k]) * scale, 0.0, double(g - 1)));
+            cell[v] = spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2;
+          }
+        });
+    const size_t n_cells = size_t(1) << (3 * bits);
+    std::vector<uint32_t> start(n_cells + 1, 0);
+    for (uint32_t v = 0; v < nv; ++v)
+      if (cell[v] != kUnused) ++start[cell[v] + 1];
+    for (size_t i = 0; i < n_cells; ++i) start[i + 1] += start[i];
+    old_v_.resize(nv);
+    new_v_.resize(nv);
+    uint32_t unused_at = uint32_t(n_used);  // vertices no triangle uses: last, in input order
+    {
+      std::vector<uint32_t> at(start.begin(), start.end() - 1);
+      for (uint32_t v = 0; v < nv; ++v) {
+        const uint32_t i = cell[v] == kUnused ? unused_at++ : at[cell[v]]++;
+        old_v_[i] = v;
+        new_v_[v] = i;
+      }
+    }
+    points_.resize(nv);
+    locked_.resize(nv, 0);
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, nv, 16384),
+                      [&](const tbb::blocked_range<uint32_t>& r) {
+                        for (uint32_t i = r.begin(); i != r.end(); ++i) {
+                          points_[i] = points[old_v_[i]];
+                          if (old_v_[i] < locked.size()) locked_[i] = locked[old_v_[i]];
+                        }
+                      });
+    std::vector<Vec3>().swap(points);
+    // triangles by the cell of their first corner (stable)
+    std::fill(start.begin(), start.end(), 0);
+    for (const auto& t : tris) ++start[cell[t[0]] + 1];
+    for (size_t i = 0; i < n_cells; ++i) start[i + 1] += start[i];
+    old_t_.resize(nt);
+    for (uint32_t t = 0; t < nt; ++t) old_t_[start[cell[tris[t][0]]]++] = t;
+    std::vector<uint32_t>().swap(cell);
+    tris_.resize(nt);
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, nt, 16384),
+                      [&](const tbb::blocked_range<uint32_t>& r) {
+                        for (uint32_t i = r.begin(); i != r.end(); ++i)
+                          for (int k = 0; k < 3; ++k) tris_[i][k] = new_v_[tris[old_t_[i]][k]];
+                      });
+    std::vector<std::array<uint32_t, 3>>().swap(tris);
+  }
+
+  std::vector<Vec3>& points() { return points_; }
+  std::vector<std::array<uint32_t, 3>>& triangles() { return tris_; }
+  const std::vector<uint8_t>& locked() const { return locked_; }
+  /// The input index of each new vertex.
+  const uint32_t* input_index() const { return old_v_.data(); }
+
+  /// Steps in input numbering to the engine's.
+  std::vector<Step> to_new(const std::vector<Step>& steps) const {
+    std::vector<Step> r(steps);
+    for (Step& s : r) {
+      if (s.u >= new_v_.size() || s.v >= new_v_.size())
+        throw std::logic_error("qem::replay: the steps were recorded on another input");
+      s.u = new_v_[s.u], s.v = new_v_[s.v];
+    }
+    return r;
+  }
+  /// Done with to_new (its map is freed).
+  void forget_new() { std::vector<uint32_t>().swap(new_v_); }
+
+  /// The engine's result in input numbering, into the caller's vectors.
+  void restore(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& tris, Output& out) {
+    const uint32_t nv = uint32_t(old_v_.size()), nt = uint32_t(old_t_.size());
+    points.resize(nv);
+    tris.resize(nt);
+    std::vector<uint8_t> va(nv), fa(nt);
+    tbb::parallel_invoke(
+        [&] {
+          for (uint32_t i = 0; i < nv; ++i) {
+            points[old_v_[i]] = points_[i];
+            va[old_v_[i]] = out.vertex_alive[i];
+          }
+        },
+        [&] {
+          for (uint32_t i = 0; i < nt; ++i) {
+            for (int k = 0; k < 3; ++k) tris[old_t_[i]][k] = old_v_[tris_[i][k]];
+            fa[old_t_[i]] = out.face_alive[i];
+          }
+        });
+    std::vector<Vec3>().swap(points_);
+    std::vector<std::array<uint32_t, 3>>().swap(tris_);
+    out.vertex_alive.swap(va);
+    out.face_alive.swap(fa);
+    for (Step& s : out.steps) s.u = old_v_[s.u], s.v = old_v_[s.v];
+  }
+
+ private:
+  std::vector<uint32_t> old_v_, new_v_, old_t_;
+  std::vector<Vec3> points_;
+  std::vector<std::array<uint32_t, 3>> tris_;
+  std::vector<uint8_t> locked_;
+};
+
+/// Renumber meshes from this many vertices whose numbering is far from spatial: the median
+/// spread of a triangle's vertex numbers (largest - smallest), from an even sample of
+/// triangles, above kScatteredSpread (a scan-line order: about a line).
+constexpr size_t kScatteredMinVertices = 65536;
+constexpr uint32_t kScatteredSpread = 16384;
+
+bool worth_renumbering(const std::vector<Vec3>& points,
+                       const std::vector<std::array<uint32_t, 3>>& tris) {
+  if (points.size() < kScatteredMinVertices || tris.empty()) return false;
+  std::vector<uint32_t> spread;
+  const size_t step = std::max<size_t>(1, tris.size() / 4096);
+  for (size_t t = 0; t < tris.size(); t += step) {
+    const auto& x = tris[t];
+    spread.push_back(std::max({x[0], x[1], x[2]}) - std::min({x[0], x[1], x[2]}));
+  }
+  std::nth_element(spread.begin(), spread.begin() + spread.size() / 2, spread.end());
+  return spread[spread.size() / 2] > kScatteredSpread;
+}
+
 }  // namespace
 
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
                 const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+  if (worth_renumbering(points, triangles)) {
+    Renumbering r(points, triangles, locked);
+    r.forget_new();
+    Output out;
+    {
+      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index());
+      out = e.run(record_curve, cancelled);
+    }
+    r.restore(points, triangles, out);
+    return out;
+  }
   Engine e(points, triangles, locked, limits, input);
   return e.run(record_curve, cancelled);
 }
@@ -1211,6 +1391,18 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
 Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
               const std::vector<uint8_t>& locked, const Limits& limits,
               const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+  if (worth_renumbering(points, triangles)) {
+    Renumbering r(points, triangles, locked);
+    const std::vector<Step> mine = r.to_new(steps);
+    r.forget_new();
+    Output out;
+    {
+      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index());
+      out = e.replay(mine);
+    }
+    r.restore(points, triangles, out);
+    return out;
+  }
   Engine e(points, triangles, locked, limits, input);
   return e.replay(steps);
 }

@@ -59,6 +59,26 @@ HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
   return m;
 }
 
+/// `m` with its vertices in a random order (the same faces): a numbering far from spatial.
+HalfedgeMesh shuffled(const HalfedgeMesh& m, uint32_t seed) {
+  std::vector<uint32_t> order(m.vertices_size());
+  for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), std::mt19937(seed));
+  std::vector<uint32_t> new_of_old(order.size());
+  HalfedgeMesh r;
+  for (uint32_t i = 0; i < order.size(); ++i) {
+    new_of_old[order[i]] = i;
+    r.add_vertex(m.position(Vertex(order[i])));
+  }
+  std::vector<uint64_t> off{0}, ind;
+  for (Face f : m.faces()) {
+    for (Vertex v : m.vertices(f)) ind.push_back(new_of_old[v.idx()]);
+    off.push_back(ind.size());
+  }
+  r.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+  return r;
+}
+
 HalfedgeMesh grid(int n, double size = 1.0) {
   HalfedgeMesh m;
   std::vector<Vertex> v;
@@ -451,80 +471,120 @@ TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
 // The chunk passes record a deep run's steps for the error curves and redo them up to each
 // chunk's stop: all the steps must give the recorded run's mesh bit for bit, a prefix a valid
 // mesh at the stop.
-TEST(Simplify, RecordedStepsRedoTheRunExactly) {
-  const HalfedgeMesh mesh = closed_scan(120000, 5);  // batched in parts, then the greedy tail
-  auto triangles = [](const HalfedgeMesh& m) {
-    std::vector<std::array<uint32_t, 3>> t;
-    for (Face f : m.faces()) {
-      std::vector<uint32_t> c;
-      for (Vertex v : m.vertices(f)) c.push_back(v.idx());
-      if (c.size() == 3) t.push_back({c[0], c[1], c[2]});
+// The engine renumbers a mesh whose numbering is far from spatial (for the caches): the same
+// result as the spatial numbering's up to the order of ties, every locked vertex kept.
+TEST(Simplify, AScatteredNumberingGivesTheSameQualityAndKeepsLocks) {
+  const HalfedgeMesh ordered = closed_scan(160000, 13);  // 80k vertices
+  const HalfedgeMesh scattered = shuffled(ordered, 3);
+  CompareResult e[2];
+  uint64_t faces[2];
+  for (int k = 0; k < 2; ++k) {
+    HalfedgeMesh m = k == 0 ? ordered : scattered;
+    std::vector<uint8_t> movable(m.vertices_size());
+    std::mt19937 rng(17);
+    std::set<std::array<double, 3>> locked;
+    for (Vertex v : m.vertices()) {
+      movable[v.idx()] = rng() % 32 != 0;
+      if (!movable[v.idx()])
+        locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
     }
-    return t;
-  };
-  const std::vector<std::array<uint32_t, 3>> tris = triangles(mesh);
-  ASSERT_EQ(tris.size(), mesh.n_faces());
-  const std::vector<uint8_t> locked(mesh.vertices_size(), 0);
-  qem::Limits L;
-  L.target_faces = tris.size() / 20;
-  std::vector<Vec3> pa = mesh.positions();
-  auto ta = tris;
-  const qem::Output a = qem::simplify(pa, ta, locked, L, true);
-  ASSERT_EQ(a.steps.size(), a.collapses);
-  ASSERT_LE(a.faces, L.target_faces);
-  {  // all the steps: the same mesh
-    std::vector<Vec3> pb = mesh.positions();
-    auto tb = tris;
-    qem::Limits all = L;
-    all.target_faces = 0;
-    const qem::Output b = qem::replay(pb, tb, locked, all, a.steps);
-    EXPECT_EQ(b.collapses, a.collapses);
-    EXPECT_EQ(b.faces, a.faces);
-    ASSERT_EQ(b.face_alive, a.face_alive);
-    ASSERT_EQ(b.vertex_alive, a.vertex_alive);
-    for (size_t t = 0; t < tris.size(); ++t) {
-      if (a.face_alive[t]) {
-        ASSERT_EQ(tb[t], ta[t]) << t;
-      }
-    }
-    for (size_t v = 0; v < pa.size(); ++v) {
-      if (a.vertex_alive[v]) {
-        ASSERT_EQ(pb[v], pa[v]) << v;
-      }
-    }
-  }
-  {  // a prefix, with the fitting: at the stop, a closed valid mesh
-    std::vector<Vec3> pc = mesh.positions();
-    auto tc = tris;
-    qem::Limits part = L;
-    part.target_faces = tris.size() / 4;
-    part.fit_iterations = 2;
-    const qem::Output c = qem::replay(pc, tc, locked, part, a.steps, &mesh.positions());
-    EXPECT_LE(c.faces, part.target_faces);
-    EXPECT_GE(c.faces + 2, part.target_faces);
-    HalfedgeMesh m;
-    std::vector<uint32_t> id(pc.size(), ~0u);
-    for (size_t v = 0; v < pc.size(); ++v)
-      if (c.vertex_alive[v]) id[v] = m.add_vertex(pc[v]).idx();
-    std::vector<uint64_t> off{0}, ind;
-    for (size_t t = 0; t < tc.size(); ++t)
-      if (c.face_alive[t]) {
-        for (uint32_t x : tc[t]) {
-          ASSERT_NE(id[x], ~0u);
-          ind.push_back(id[x]);
-        }
-        off.push_back(ind.size());
-      }
-    m.build_from_polygons(off.data(), ind.data(), off.size() - 1);
-    EXPECT_EQ(m.n_faces(), c.faces);
-    EXPECT_TRUE(m.check_topology().ok());
+    SimplifyOptions o;
+    o.ratio = 0.1;
+    const SimplifyResult r = simplify(m, &movable, o);
+    faces[k] = m.n_faces();
+    EXPECT_LE(faces[k], 0.11 * r.faces_before);  // the locks keep some more
     EXPECT_EQ(boundary_edges(m), 0u);
+    EXPECT_TRUE(m.check_topology().ok());
+    const auto after = positions(m);
+    for (auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
+    CompareOptions co;
+    co.samples = 200000;
+    e[k] = compare_meshes(ChunkedMesh::from_mesh(k == 0 ? ordered : scattered),
+                          ChunkedMesh::from_mesh(m), co);
   }
-  {  // steps of another input are refused
-    HalfedgeMesh g = grid(4);
-    std::vector<Vec3> pg = g.positions();
-    auto tg = triangles(g);
-    EXPECT_THROW(qem::replay(pg, tg, std::vector<uint8_t>(pg.size(), 0), qem::Limits{}, a.steps),
-                 std::logic_error);
+  EXPECT_NEAR(double(faces[1]), double(faces[0]), 0.01 * faces[0]);
+  EXPECT_LT(e[1].symmetric.mean, 1.05 * e[0].symmetric.mean) << to_text(e[1]);
+  EXPECT_LT(e[1].symmetric.max, 1.5 * e[0].symmetric.max) << to_text(e[1]);
+}
+
+TEST(Simplify, RecordedStepsRedoTheRunExactly) {
+  // batched in parts, then the greedy tail; in the input's numbering and (scattered: the
+  // engine renumbers it) in a random one
+  const HalfedgeMesh ordered = closed_scan(140000, 5);
+  for (const HalfedgeMesh& mesh : {ordered, shuffled(ordered, 8)}) {
+    auto triangles = [](const HalfedgeMesh& m) {
+      std::vector<std::array<uint32_t, 3>> t;
+      for (Face f : m.faces()) {
+        std::vector<uint32_t> c;
+        for (Vertex v : m.vertices(f)) c.push_back(v.idx());
+        if (c.size() == 3) t.push_back({c[0], c[1], c[2]});
+      }
+      return t;
+    };
+    const std::vector<std::array<uint32_t, 3>> tris = triangles(mesh);
+    ASSERT_EQ(tris.size(), mesh.n_faces());
+    const std::vector<uint8_t> locked(mesh.vertices_size(), 0);
+    qem::Limits L;
+    L.target_faces = tris.size() / 20;
+    std::vector<Vec3> pa = mesh.positions();
+    auto ta = tris;
+    const qem::Output a = qem::simplify(pa, ta, locked, L, true);
+    ASSERT_EQ(a.steps.size(), a.collapses);
+    ASSERT_LE(a.faces, L.target_faces);
+    {  // all the steps: the same mesh
+      std::vector<Vec3> pb = mesh.positions();
+      auto tb = tris;
+      qem::Limits all = L;
+      all.target_faces = 0;
+      const qem::Output b = qem::replay(pb, tb, locked, all, a.steps);
+      EXPECT_EQ(b.collapses, a.collapses);
+      EXPECT_EQ(b.faces, a.faces);
+      ASSERT_EQ(b.face_alive, a.face_alive);
+      ASSERT_EQ(b.vertex_alive, a.vertex_alive);
+      for (size_t t = 0; t < tris.size(); ++t) {
+        if (a.face_alive[t]) {
+          ASSERT_EQ(tb[t], ta[t]) << t;
+        }
+      }
+      for (size_t v = 0; v < pa.size(); ++v) {
+        if (a.vertex_alive[v]) {
+          ASSERT_EQ(pb[v], pa[v]) << v;
+        }
+      }
+    }
+    {  // a prefix, with the fitting: at the stop, a closed valid mesh
+      std::vector<Vec3> pc = mesh.positions();
+      auto tc = tris;
+      qem::Limits part = L;
+      part.target_faces = tris.size() / 4;
+      part.fit_iterations = 2;
+      const qem::Output c = qem::replay(pc, tc, locked, part, a.steps, &mesh.positions());
+      EXPECT_LE(c.faces, part.target_faces);
+      EXPECT_GE(c.faces + 2, part.target_faces);
+      HalfedgeMesh m;
+      std::vector<uint32_t> id(pc.size(), ~0u);
+      for (size_t v = 0; v < pc.size(); ++v)
+        if (c.vertex_alive[v]) id[v] = m.add_vertex(pc[v]).idx();
+      std::vector<uint64_t> off{0}, ind;
+      for (size_t t = 0; t < tc.size(); ++t)
+        if (c.face_alive[t]) {
+          for (uint32_t x : tc[t]) {
+            ASSERT_NE(id[x], ~0u);
+            ind.push_back(id[x]);
+          }
+          off.push_back(ind.size());
+        }
+      m.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+      EXPECT_EQ(m.n_faces(), c.faces);
+      EXPECT_TRUE(m.check_topology().ok());
+      EXPECT_EQ(boundary_edges(m), 0u);
+    }
+    {  // steps of another input are refused
+      HalfedgeMesh g = grid(4);
+      std::vector<Vec3> pg = g.positions();
+      auto tg = triangles(g);
+      EXPECT_THROW(qem::replay(pg, tg, std::vector<uint8_t>(pg.size(), 0), qem::Limits{}, a.steps),
+                   std::logic_error);
+    }
   }
 }
