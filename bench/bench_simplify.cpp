@@ -7,6 +7,8 @@
 //   bench_simplify [SIZES...]      default: bunny 1M 4M 16M; WORK (default /tmp/meshpipe-bench)
 //                                  holds the synthetic inputs and stores between runs; each time
 //                                  is the median of RUNS runs (default 3 up to 5M faces, else 1)
+//                                  A size ending in "s" (1Ms, 4Ms) is that scan with its
+//                                  vertices in a random order (as some pipelines number them).
 #include <meshoptimizer.h>
 
 #include <algorithm>
@@ -15,6 +17,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <optional>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -71,6 +74,26 @@ double median_time(int runs, F&& once) {
 
 }  // namespace
 
+/// `m` with its vertices in a random order (the same faces, in the same order).
+HalfedgeMesh shuffled(const HalfedgeMesh& m) {
+  std::vector<uint32_t> order(m.vertices_size());
+  for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), std::mt19937(5));
+  std::vector<uint32_t> new_of_old(order.size());
+  HalfedgeMesh r;
+  for (uint32_t i = 0; i < order.size(); ++i) {
+    new_of_old[order[i]] = i;
+    r.add_vertex(m.position(Vertex(order[i])));
+  }
+  std::vector<uint64_t> off{0}, ind;
+  for (Face f : m.faces()) {
+    for (Vertex v : m.vertices(f)) ind.push_back(new_of_old[v.idx()]);
+    off.push_back(ind.size());
+  }
+  r.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+  return r;
+}
+
 int main(int argc, char** argv) {
   std::vector<std::string> sizes;
   for (int i = 1; i < argc; ++i) sizes.push_back(argv[i]);
@@ -88,14 +111,18 @@ int main(int argc, char** argv) {
         continue;
       }
     } else {
-      file = work + "/synth_" + size + ".ply";
-      if (!fs::exists(file)) {
+      const bool shuffle = size.back() == 's';
+      const std::string base = shuffle ? size.substr(0, size.size() - 1) : size;
+      const std::string base_file = work + "/synth_" + base + ".ply";
+      if (!fs::exists(base_file)) {
         SynthOptions so;
-        so.faces = parse_count(size);
+        so.faces = parse_count(base);
         so.seed = 11;
-        PlyWriter w(file);
+        PlyWriter w(base_file);
         synthesize_scan(w, so);
       }
+      file = work + "/synth_" + size + ".ply";
+      if (shuffle && !fs::exists(file)) save_mesh(shuffled(load_mesh(base_file).mesh), file);
     }
     const HalfedgeMesh original = load_mesh(file).mesh;
     const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);
