@@ -55,6 +55,9 @@ struct Output {
 /// @param cancelled  polled now and then; true stops the run early (the caller discards it)
 /// @param input      the points as they were on entry, if the caller keeps them until the run
 ///                   returns (the fitting reads them; else it keeps a copy); null = none
+/// A mesh whose vertex numbering is far from spatial is renumbered for the run and mapped
+/// back (see Renumbering in the .cpp): the results are in the caller's numbering either way.
+/// If the run throws, `points` and `triangles` are left unspecified (the drivers pass copies).
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
                 const std::function<bool()>& cancelled = {},
