@@ -17,7 +17,6 @@
 #include <cstdlib>
 #include <filesystem>
 #include <optional>
-#include <random>
 #include <string>
 #include <vector>
 
@@ -74,26 +73,6 @@ double median_time(int runs, F&& once) {
 
 }  // namespace
 
-/// `m` with its vertices in a random order (the same faces, in the same order).
-HalfedgeMesh shuffled(const HalfedgeMesh& m) {
-  std::vector<uint32_t> order(m.vertices_size());
-  for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::shuffle(order.begin(), order.end(), std::mt19937(5));
-  std::vector<uint32_t> new_of_old(order.size());
-  HalfedgeMesh r;
-  for (uint32_t i = 0; i < order.size(); ++i) {
-    new_of_old[order[i]] = i;
-    r.add_vertex(m.position(Vertex(order[i])));
-  }
-  std::vector<uint64_t> off{0}, ind;
-  for (Face f : m.faces()) {
-    for (Vertex v : m.vertices(f)) ind.push_back(new_of_old[v.idx()]);
-    off.push_back(ind.size());
-  }
-  r.build_from_polygons(off.data(), ind.data(), off.size() - 1);
-  return r;
-}
-
 int main(int argc, char** argv) {
   std::vector<std::string> sizes;
   for (int i = 1; i < argc; ++i) sizes.push_back(argv[i]);
@@ -122,7 +101,8 @@ int main(int argc, char** argv) {
         synthesize_scan(w, so);
       }
       file = work + "/synth_" + size + ".ply";
-      if (shuffle && !fs::exists(file)) save_mesh(shuffled(load_mesh(base_file).mesh), file);
+      if (shuffle && !fs::exists(file))
+        save_mesh(shuffled_vertices(load_mesh(base_file).mesh, 5), file);
     }
     const HalfedgeMesh original = load_mesh(file).mesh;
     const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);

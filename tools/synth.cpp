@@ -17,6 +17,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <random>
 #include <string>
 #include <utility>
 #include <vector>
@@ -730,6 +731,26 @@ SynthStats synthesize_scan(MeshSink& sink, const SynthOptions& options) {
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   sink.end(read_stats);
   return stats;
+}
+
+HalfedgeMesh shuffled_vertices(const HalfedgeMesh& mesh, uint32_t seed) {
+  std::vector<uint32_t> order(mesh.vertices_size());
+  for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::shuffle(order.begin(), order.end(), std::mt19937(seed));
+  std::vector<uint32_t> new_of_old(order.size());
+  HalfedgeMesh r;
+  r.reserve(order.size(), mesh.n_edges(), mesh.n_faces());
+  for (uint32_t i = 0; i < order.size(); ++i) {
+    new_of_old[order[i]] = i;
+    r.add_vertex(mesh.position(Vertex(order[i])));
+  }
+  std::vector<uint64_t> off{0}, ind;
+  for (Face f : mesh.faces()) {
+    for (Vertex v : mesh.vertices(f)) ind.push_back(new_of_old[v.idx()]);
+    off.push_back(ind.size());
+  }
+  r.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+  return r;
 }
 
 }  // namespace meshpipe

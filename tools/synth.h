@@ -24,6 +24,7 @@
 #include <cstddef>
 #include <cstdint>
 
+#include "core/halfedge_mesh.h"
 #include "core/mesh_stream.h"
 #include "core/types.h"
 
@@ -77,5 +78,10 @@ SynthStats synth_counts(const SynthOptions& options);
 /// then all vertex batches (row by row), then all face batches (row by row, triangles, global
 /// 0-based indices), then end(). Memory does not grow with the face count beyond O(sqrt(faces)).
 SynthStats synthesize_scan(MeshSink& sink, const SynthOptions& options);
+
+/// A copy of `mesh` with its vertices in a random order (a numbering far from spatial, as some
+/// pipelines leave it), the same faces in the same order; garbage-free input expected.
+/// @param seed  the same seed gives the same order
+HalfedgeMesh shuffled_vertices(const HalfedgeMesh& mesh, uint32_t seed);
 
 }  // namespace meshpipe

@@ -59,26 +59,6 @@ HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
   return m;
 }
 
-/// `m` with its vertices in a random order (the same faces): a numbering far from spatial.
-HalfedgeMesh shuffled(const HalfedgeMesh& m, uint32_t seed) {
-  std::vector<uint32_t> order(m.vertices_size());
-  for (uint32_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::shuffle(order.begin(), order.end(), std::mt19937(seed));
-  std::vector<uint32_t> new_of_old(order.size());
-  HalfedgeMesh r;
-  for (uint32_t i = 0; i < order.size(); ++i) {
-    new_of_old[order[i]] = i;
-    r.add_vertex(m.position(Vertex(order[i])));
-  }
-  std::vector<uint64_t> off{0}, ind;
-  for (Face f : m.faces()) {
-    for (Vertex v : m.vertices(f)) ind.push_back(new_of_old[v.idx()]);
-    off.push_back(ind.size());
-  }
-  r.build_from_polygons(off.data(), ind.data(), off.size() - 1);
-  return r;
-}
-
 HalfedgeMesh grid(int n, double size = 1.0) {
   HalfedgeMesh m;
   std::vector<Vertex> v;
@@ -475,7 +455,7 @@ TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
 // result as the spatial numbering's up to the order of ties, every locked vertex kept.
 TEST(Simplify, AScatteredNumberingGivesTheSameQualityAndKeepsLocks) {
   const HalfedgeMesh ordered = closed_scan(160000, 13);  // 80k vertices
-  const HalfedgeMesh scattered = shuffled(ordered, 3);
+  const HalfedgeMesh scattered = shuffled_vertices(ordered, 3);
   CompareResult e[2];
   uint64_t faces[2];
   for (int k = 0; k < 2; ++k) {
@@ -511,7 +491,7 @@ TEST(Simplify, RecordedStepsRedoTheRunExactly) {
   // batched in parts, then the greedy tail; in the input's numbering and (scattered: the
   // engine renumbers it) in a random one
   const HalfedgeMesh ordered = closed_scan(140000, 5);
-  for (const HalfedgeMesh& mesh : {ordered, shuffled(ordered, 8)}) {
+  for (const HalfedgeMesh& mesh : {ordered, shuffled_vertices(ordered, 8)}) {
     auto triangles = [](const HalfedgeMesh& m) {
       std::vector<std::array<uint32_t, 3>> t;
       for (Face f : m.faces()) {

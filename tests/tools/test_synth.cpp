@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/mesh_builder.h"
 
 namespace meshpipe {
 namespace {
@@ -474,6 +475,32 @@ TEST(Synth, Speed) {
                 (unsigned long long)s.vertices, sec, double(s.faces) / sec * 1e-6);
     EXPECT_GT(s.faces, 0u);
   }
+}
+
+// The shuffled copy has the same faces over the same positions, numbered far from the input.
+TEST(Synth, ShuffledVerticesKeepEveryFaceAndScatterTheNumbers) {
+  SynthOptions so;
+  so.faces = 20000;
+  so.holes = 2;
+  HalfedgeMesh m;
+  MeshBuilder b(m);
+  synthesize_scan(b, so);
+  const HalfedgeMesh s = shuffled_vertices(m, 7);
+  ASSERT_EQ(s.n_vertices(), m.n_vertices());
+  ASSERT_EQ(s.n_faces(), m.n_faces());
+  EXPECT_TRUE(s.check_topology().ok());
+  size_t moved = 0;
+  for (Vertex v : m.vertices()) moved += s.position(v) != m.position(v);
+  EXPECT_GT(moved, m.n_vertices() * 9 / 10);
+  auto corners = [](const HalfedgeMesh& x, Face f) {
+    std::vector<Vec3> c;
+    for (Vertex v : x.vertices(f)) c.push_back(x.position(v));
+    return c;
+  };
+  for (Face f : m.faces()) ASSERT_EQ(corners(s, f), corners(m, f)) << f.idx();
+  // the same seed, the same order
+  const HalfedgeMesh again = shuffled_vertices(m, 7);
+  for (Vertex v : m.vertices()) ASSERT_EQ(again.position(v), s.position(v));
 }
 
 }  // namespace
