@@ -1303,14 +1303,10 @@ class Renumbering {
   /// The input index of each new vertex.
   const uint32_t* input_index() const { return old_v_.data(); }
 
-  /// Steps in input numbering to the engine's.
+  /// Steps in input numbering (checked to be in range) to the engine's.
   std::vector<Step> to_new(const std::vector<Step>& steps) const {
     std::vector<Step> r(steps);
-    for (Step& s : r) {
-      if (s.u >= new_v_.size() || s.v >= new_v_.size())
-        throw std::logic_error("qem::replay: the steps were recorded on another input");
-      s.u = new_v_[s.u], s.v = new_v_[s.v];
-    }
+    for (Step& s : r) s.u = new_v_[s.u], s.v = new_v_[s.v];
     return r;
   }
   /// Done with to_new (its map is freed).
@@ -1391,6 +1387,9 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
 Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
               const std::vector<uint8_t>& locked, const Limits& limits,
               const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+  for (const Step& s : steps)  // (before the caller's vectors are touched)
+    if (s.u >= points.size() || s.v >= points.size())
+      throw std::logic_error("qem::replay: the steps were recorded on another input");
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     const std::vector<Step> mine = r.to_new(steps);
