@@ -1244,17 +1244,18 @@ class Renumbering {
       x = (x | (x << 2)) & 0x09249249;
       return x;
     };
-    tbb::parallel_for(
-        tbb::blocked_range<uint32_t>(0, nv, 16384), [&](const tbb::blocked_range<uint32_t>& r) {
-          for (uint32_t v = r.begin(); v != r.end(); ++v) {
-            if (cell[v] == kUnused) continue;
-            uint32_t c[3];
-            for (int k = 0; k < 3; ++k)
-              c[k] = uint32_t(
-                  std::clamp<double>((points[v][k] - box.min[k]) * scale, 0.0, double(g - 1)));
-            cell[v] = spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2;
-          }
-        });
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, nv, 16384),
+                      [&](const tbb::blocked_range<uint32_t>& r) {
+                        for (uint32_t v = r.begin(); v != r.end(); ++v) {
+                          if (cell[v] == kUnused) continue;
+                          uint32_t c[3];
+                          for (int k = 0; k < 3; ++k) {  // (a non-finite coordinate goes to cell 0)
+                            const double d = (points[v][k] - box.min[k]) * scale;
+                            c[k] = d > 0 ? (d < double(g - 1) ? uint32_t(d) : g - 1) : 0;
+                          }
+                          cell[v] = spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2;
+                        }
+                      });
     const size_t n_cells = size_t(1) << (3 * bits);
     std::vector<uint32_t> start(n_cells + 1, 0);
     for (uint32_t v = 0; v < nv; ++v)
