@@ -110,6 +110,19 @@ std::set<std::array<double, 3>> positions(const HalfedgeMesh& m) {
   return s;
 }
 
+/// A random selection of movable vertices: one in `one_in` locked (rng() % one_in == 0, rng
+/// seeded with `seed`), the locked ones' positions added to `locked`.
+std::vector<uint8_t> random_locks(const HalfedgeMesh& m, uint32_t seed, uint32_t one_in,
+                                  std::set<std::array<double, 3>>& locked) {
+  std::vector<uint8_t> movable(m.vertices_size());
+  std::mt19937 rng(seed);
+  for (Vertex v : m.vertices()) {
+    movable[v.idx()] = rng() % one_in != 0;
+    if (!movable[v.idx()]) locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+  }
+  return movable;
+}
+
 }  // namespace
 
 TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
@@ -135,13 +148,8 @@ TEST(Simplify, LockedVerticesKeepTheirPositionsBitForBit) {
     p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
     m.position(v) = p;
   }
-  std::vector<uint8_t> movable(m.vertices_size());
-  std::mt19937 rng(3);
   std::set<std::array<double, 3>> locked;
-  for (Vertex v : m.vertices()) {
-    movable[v.idx()] = rng() % 2;
-    if (!movable[v.idx()]) locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
-  }
+  const std::vector<uint8_t> movable = random_locks(m, 3, 2, locked);
   SimplifyOptions o;
   o.ratio = 0.2;
   SimplifyResult r = simplify(m, &movable, o);
@@ -405,14 +413,8 @@ TEST(Simplify, LargeMeshesKeepLocksAndGuardsInParallelParts) {
   }
   {
     HalfedgeMesh m = base;
-    std::vector<uint8_t> movable(m.vertices_size());
-    std::mt19937 rng(11);
     std::set<std::array<double, 3>> locked;
-    for (Vertex v : m.vertices()) {
-      movable[v.idx()] = rng() % 4 != 0;
-      if (!movable[v.idx()])
-        locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
-    }
+    const std::vector<uint8_t> movable = random_locks(m, 11, 4, locked);
     SimplifyOptions o;
     o.ratio = 0.2;
     SimplifyResult r = simplify(m, &movable, o);
@@ -460,14 +462,8 @@ TEST(Simplify, AScatteredNumberingGivesTheSameQualityAndKeepsLocks) {
   uint64_t faces[2];
   for (int k = 0; k < 2; ++k) {
     HalfedgeMesh m = k == 0 ? ordered : scattered;
-    std::vector<uint8_t> movable(m.vertices_size());
-    std::mt19937 rng(17);
     std::set<std::array<double, 3>> locked;
-    for (Vertex v : m.vertices()) {
-      movable[v.idx()] = rng() % 32 != 0;
-      if (!movable[v.idx()])
-        locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
-    }
+    const std::vector<uint8_t> movable = random_locks(m, 17, 32, locked);
     SimplifyOptions o;
     o.ratio = 0.1;
     const SimplifyResult r = simplify(m, &movable, o);
