@@ -6,7 +6,8 @@
 //
 //   bench_simplify [SIZES...]      default: bunny 1M 4M 16M; WORK (default /tmp/meshpipe-bench)
 //                                  holds the synthetic inputs and stores between runs; each time
-//                                  is the median of RUNS runs (default 3 up to 5M faces, else 1)
+//                                  is the median of RUNS runs (default 3 up to 5M faces, else 1),
+//                                  the tools taking turns run by run
 //                                  A size ending in "s" (1Ms, 4Ms) is that scan with its
 //                                  vertices in a random order (as some pipelines number them).
 #include <meshoptimizer.h>
@@ -61,12 +62,8 @@ void row(const std::string& input, uint64_t faces, double ratio, const char* too
   std::fflush(stdout);
 }
 
-/// The median time of `runs` calls of `once` (which returns its time; the last call's result
-/// is what the caller keeps).
-template <class F>
-double median_time(int runs, F&& once) {
-  std::vector<double> t;
-  for (int i = 0; i < runs; ++i) t.push_back(once());
+/// The median of some times.
+double median(std::vector<double> t) {
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];
 }
@@ -122,37 +119,29 @@ int main(int argc, char** argv) {
     const std::string store = work + "/simplify_" + size + ".mps";
     for (double ratio : {0.1, 0.01}) {
       const uint64_t target = uint64_t(F * ratio);
-      {  // meshoptimizer 0.18, no error limit
-        std::vector<unsigned> out(idx.size());
-        size_t n = 0;
-        const double dt = median_time(runs, [&] {
+      // The tools take turns, run by run (this machine's speed drifts by 10-40% over minutes:
+      // three runs of one tool and then three of the next would compare the drift).
+      std::vector<unsigned> mo_out(idx.size());
+      size_t mo_n = 0;
+      HalfedgeMesh mem;
+      std::optional<ChunkedMesh> cm;
+      std::vector<double> t_mo, t_mem, t_store;
+      for (int run = 0; run < runs; ++run) {
+        {  // meshoptimizer 0.18, no error limit
           const double t = now();
-          n = meshopt_simplify(out.data(), idx.data(), idx.size(), pos.data(), pts.size(), 12,
-                               3 * target, 1.0f, 0, nullptr);
-          return now() - t;
-        });
-        out.resize(n);
-        HalfedgeMesh m = from_triangles(pts, out);
-        const ChunkedMesh view = ChunkedMesh::from_mesh(m);
-        row(size, F, ratio, "meshoptimizer 0.18", dt, n / 3, compare_meshes(orig_view, view, co));
-      }
-      {  // MeshPipe in memory (the copy of the input not timed)
-        HalfedgeMesh m;
-        const double dt = median_time(runs, [&] {
-          m = original;
+          mo_n = meshopt_simplify(mo_out.data(), idx.data(), idx.size(), pos.data(), pts.size(), 12,
+                                  3 * target, 1.0f, 0, nullptr);
+          t_mo.push_back(now() - t);
+        }
+        {  // MeshPipe in memory (the copy of the input not timed)
+          mem = original;
           SimplifyOptions o;
           o.ratio = ratio;
           const double t = now();
-          simplify(m, nullptr, o);
-          return now() - t;
-        });
-        const ChunkedMesh view = ChunkedMesh::from_mesh(m);
-        row(size, F, ratio, "meshpipe (memory)", dt, m.n_faces(),
-            compare_meshes(orig_view, view, co));
-      }
-      {  // MeshPipe on a store of chunks (import not timed: it is done once per scan)
-        std::optional<ChunkedMesh> cm;
-        const double dt = median_time(runs, [&] {
+          simplify(mem, nullptr, o);
+          t_mem.push_back(now() - t);
+        }
+        {  // MeshPipe on a store of chunks (import not timed: it is done once per scan)
           cm.reset();
           fs::remove_all(store);
           ImportOptions io;
@@ -163,13 +152,25 @@ int main(int argc, char** argv) {
           o.ratio = ratio;
           const double t = now();
           simplify(*cm, nullptr, o);
-          return now() - t;
-        });
-        row(size, F, ratio, "meshpipe (store)", dt, cm->n_faces(),
-            compare_meshes(orig_view, *cm, co));
-        cm.reset();
-        fs::remove_all(store);
+          t_store.push_back(now() - t);
+        }
       }
+      mo_out.resize(mo_n);
+      {
+        HalfedgeMesh m = from_triangles(pts, mo_out);
+        const ChunkedMesh view = ChunkedMesh::from_mesh(m);
+        row(size, F, ratio, "meshoptimizer 0.18", median(t_mo), mo_n / 3,
+            compare_meshes(orig_view, view, co));
+      }
+      {
+        const ChunkedMesh view = ChunkedMesh::from_mesh(mem);
+        row(size, F, ratio, "meshpipe (memory)", median(t_mem), mem.n_faces(),
+            compare_meshes(orig_view, view, co));
+      }
+      row(size, F, ratio, "meshpipe (store)", median(t_store), cm->n_faces(),
+          compare_meshes(orig_view, *cm, co));
+      cm.reset();
+      fs::remove_all(store);
     }
   }
   return 0;
