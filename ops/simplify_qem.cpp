@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <functional>
 #include <queue>
 #include <stdexcept>
 #include <tuple>
@@ -758,28 +759,31 @@ class Engine {
     ids.reserve(nv_);
     for (uint32_t v = 0; v < nv_; ++v)
       if (vert_alive_[v]) ids.push_back(v);
-    std::vector<std::pair<size_t, size_t>> ranges{{0, ids.size()}};
     const size_t want = std::clamp<size_t>(nv_ / kVerticesPerPart, kParts, kMaxParts);
-    while (ranges.size() < want) {
-      std::vector<std::pair<size_t, size_t>> next;
-      for (auto [a, b] : ranges) {
-        BBox box;
-        for (size_t i = a; i < b; ++i) box.add(P_[ids[i]]);
-        int axis = 0;
-        const Vec3 ext = box.max - box.min;
-        if (ext.y() > ext[axis]) axis = 1;
-        if (ext.z() > ext[axis]) axis = 2;
-        const size_t mid = (a + b) / 2;
-        std::nth_element(ids.begin() + a, ids.begin() + mid, ids.begin() + b,
-                         [&](uint32_t x, uint32_t y) { return P_[x][axis] < P_[y][axis]; });
-        next.push_back({a, mid});
-        next.push_back({mid, b});
-      }
-      ranges = std::move(next);
-    }
-    for (uint32_t q = 0; q < ranges.size(); ++q)
-      for (size_t i = ranges[q].first; i < ranges[q].second; ++i) part_[ids[i]] = q;
-    parts_ = uint32_t(ranges.size());
+    uint32_t levels = 0;
+    while ((size_t(1) << levels) < want) ++levels;
+    // halve [a, b) at the median of its box's longest axis, `level` times; the halves in
+    // parallel (the same parts as level by level: each range is split on its own)
+    std::function<void(size_t, size_t, uint32_t, uint32_t)> split =
+        [&](size_t a, size_t b, uint32_t level, uint32_t first) {
+          if (level == 0) {
+            for (size_t i = a; i < b; ++i) part_[ids[i]] = uint16_t(first);
+            return;
+          }
+          BBox box;
+          for (size_t i = a; i < b; ++i) box.add(P_[ids[i]]);
+          int axis = 0;
+          const Vec3 ext = box.max - box.min;
+          if (ext.y() > ext[axis]) axis = 1;
+          if (ext.z() > ext[axis]) axis = 2;
+          const size_t mid = (a + b) / 2;
+          std::nth_element(ids.begin() + a, ids.begin() + mid, ids.begin() + b,
+                           [&](uint32_t x, uint32_t y) { return P_[x][axis] < P_[y][axis]; });
+          tbb::parallel_invoke([&] { split(a, mid, level - 1, first); },
+                               [&] { split(mid, b, level - 1, first + (1u << (level - 1))); });
+        };
+    split(0, ids.size(), levels, 0);
+    parts_ = 1u << levels;
   }
 
   /// Every live triangle around u and v has all its vertices in part q.
