@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <iterator>
 #include <new>
 #include <vector>
 
@@ -63,5 +64,35 @@ struct HugeAllocator {
 /// A std::vector whose large buffers use huge pages.
 template <class T>
 using HugeVector = std::vector<T, HugeAllocator<T>>;
+
+/// Ask for transparent huge pages under the whole 2 MiB pages of [p, p + bytes), before they
+/// are first written (the first writes then fault once per 2 MiB instead of once per 4 KiB:
+/// on a virtual machine a fault costs microseconds). Below 4 MiB nothing is done. Memory
+/// that was written already keeps its pages; nothing breaks if the kernel says no.
+inline void advise_huge(const void* p, size_t bytes) {
+  constexpr uintptr_t kPage = uintptr_t(2) << 20;
+  if (bytes < 2 * kPage) return;
+  const uintptr_t a = (reinterpret_cast<uintptr_t>(p) + kPage - 1) & ~(kPage - 1);
+  const uintptr_t e = (reinterpret_cast<uintptr_t>(p) + bytes) & ~(kPage - 1);
+  if (e > a) ::madvise(reinterpret_cast<void*>(a), e - a, MADV_HUGEPAGE);
+}
+
+/// v.reserve(n) for any std::vector, the new buffer advised as huge pages before the elements
+/// are moved into it (so only when the capacity grows).
+template <class V>
+void reserve_huge(V& v, size_t n) {
+  if (n <= v.capacity()) return;
+  using T = typename V::value_type;
+  if (v.empty()) {
+    v.reserve(n);
+    advise_huge(v.data(), n * sizeof(T));
+    return;
+  }
+  V w(v.get_allocator());
+  w.reserve(n);
+  advise_huge(w.data(), n * sizeof(T));
+  w.insert(w.end(), std::make_move_iterator(v.begin()), std::make_move_iterator(v.end()));
+  v.swap(w);
+}
 
 }  // namespace meshpipe

@@ -12,6 +12,7 @@
 #include <unordered_map>
 
 #include "core/halfedge_mesh.h"
+#include "core/huge_alloc.h"
 
 namespace meshpipe {
 
@@ -20,7 +21,7 @@ namespace {
 constexpr uint32_t kNone = Handle::kInvalidIndex;
 
 struct UnionFind {
-  std::vector<uint32_t> parent;
+  HugeVector<uint32_t> parent;
   explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0u); }
   uint32_t find(uint32_t x) {
     while (parent[x] != x) {
@@ -116,7 +117,8 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   // outgoing halfedge c), next corner cnext[c], previous corner cprev[c].
   const uint32_t H = static_cast<uint32_t>(total_corners);
   const uint32_t F = static_cast<uint32_t>(kept.size());
-  std::vector<uint32_t> cv(H), cnext(H), cprev(H), cface(H);
+  // (the big temporaries on huge pages: their first writes are much of the cost)
+  HugeVector<uint32_t> cv(H), cnext(H), cprev(H), cface(H);
   {
     uint32_t c = 0;
     for (uint32_t f = 0; f < F; ++f) {
@@ -132,14 +134,14 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   }
 
   // ---- 2. Group directed halfedges by undirected edge.
-  std::vector<std::pair<uint64_t, uint32_t>> keys(H);
+  HugeVector<std::pair<uint64_t, uint32_t>> keys(H);
   for (uint32_t c = 0; c < H; ++c) {
     uint64_t a = cv[c], b = cv[cnext[c]];
     keys[c] = {(std::min(a, b) << 32) | std::max(a, b), c};
   }
   tbb::parallel_sort(keys.begin(), keys.end());
 
-  std::vector<uint32_t> twin(H, kNone);
+  HugeVector<uint32_t> twin(H, kNone);
   UnionFind raw_fans(H);  // corners joined through any shared edge (for the raw count)
   UnionFind fans(H);      // corners joined through paired halfedges only
   std::vector<std::pair<uint32_t, uint32_t>> boundary_edges;  // (a, b) of edges used once
@@ -191,8 +193,8 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   keys.shrink_to_fit();
 
   // ---- 3. Raw non-manifold vertices, then split every extra fan into a new vertex.
-  std::vector<uint32_t> first_root(nv0, kNone);
-  std::vector<uint8_t> raw_multi(nv0, 0);
+  HugeVector<uint32_t> first_root(nv0, kNone);
+  HugeVector<uint8_t> raw_multi(nv0, 0);
   for (uint32_t c = 0; c < H; ++c) {
     const uint32_t v = cv[c], root = raw_fans.find(c);
     if (first_root[v] == kNone)

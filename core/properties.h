@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "core/handles.h"
+#include "core/huge_alloc.h"
 #include "core/types.h"
 
 namespace meshpipe {
@@ -79,15 +80,26 @@ class PropertyArray : public BasePropertyArray {
  public:
   PropertyArray(std::string name, T default_value)
       : BasePropertyArray(std::move(name)), default_(std::move(default_value)) {}
-  void reserve(size_t n) override { data_.reserve(n); }
-  void resize(size_t n) override { data_.resize(n, default_); }
-  void push_back() override { data_.push_back(default_); }
+  // (big buffers on huge pages: see reserve_huge)
+  void reserve(size_t n) override { reserve_huge(data_, n); }
+  void resize(size_t n) override {
+    if (n > data_.capacity()) reserve_huge(data_, std::max(n, 2 * data_.capacity()));
+    data_.resize(n, default_);
+  }
+  void push_back() override {
+    if (data_.size() == data_.capacity())
+      reserve_huge(data_, std::max<size_t>(16, 2 * data_.size()));
+    data_.push_back(default_);
+  }
   void swap(size_t i0, size_t i1) override { std::swap(data_[i0], data_[i1]); }
   void copy_from(const BasePropertyArray& src, size_t from, size_t to) override {
     data_[to] = static_cast<const PropertyArray<T>&>(src).data_[from];
   }
   std::shared_ptr<BasePropertyArray> clone() const override {
-    return std::make_shared<PropertyArray<T>>(*this);
+    auto c = std::make_shared<PropertyArray<T>>(name(), default_);
+    reserve_huge(c->data_, data_.size());
+    c->data_.insert(c->data_.end(), data_.begin(), data_.end());
+    return c;
   }
   std::shared_ptr<BasePropertyArray> empty_clone() const override {
     return std::make_shared<PropertyArray<T>>(name(), default_);

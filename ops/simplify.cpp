@@ -24,6 +24,7 @@
 #include <tuple>
 #include <unordered_map>
 
+#include "core/huge_alloc.h"
 #include "ooc/chunked_mesh.h"
 #include "ooc/seam_match.h"
 #include "ops/simplify_qem.h"
@@ -79,10 +80,11 @@ struct Soup {
 };
 
 Soup soup_of(const HalfedgeMesh& m) {
-  Soup s;
-  s.points = m.positions();
-  s.tris.reserve(m.n_faces());
-  s.source.reserve(m.n_faces());
+  Soup s;  // (on huge pages: fresh memory's first writes are most of the cost here)
+  reserve_huge(s.points, m.positions().size());
+  s.points.insert(s.points.end(), m.positions().begin(), m.positions().end());
+  reserve_huge(s.tris, m.n_faces());
+  reserve_huge(s.source, m.n_faces());
   std::vector<uint32_t> corner;
   for (Face f : m.faces()) {
     corner.clear();
@@ -422,7 +424,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
   std::vector<Ref> refs;
   size_t copies = 0;
   for (const Chunk* c : ms) copies += c->mesh.n_vertices();
-  refs.reserve(copies);
+  reserve_huge(refs, copies);
   for (uint32_t k = 0; k < ms.size(); ++k)
     for (Vertex v : ms[k]->mesh.vertices())
       refs.push_back({ms[k]->global_ids[v.idx()], k, v.idx()});
@@ -437,9 +439,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
   std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local) of each vertex
   std::vector<uint64_t> gids;
   std::vector<uint8_t> locked, isolated;
-  vsrc.reserve(copies);  // (at most one vertex per copy)
-  s.points.reserve(copies);
-  gids.reserve(copies);
+  reserve_huge(vsrc, copies);  // (at most one vertex per copy)
+  reserve_huge(s.points, copies);
+  reserve_huge(gids, copies);
   locked.reserve(copies);
   isolated.reserve(copies);
   for (size_t i = 0; i < refs.size(); ++i) {
@@ -466,6 +468,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     tri_first[k + 1] = n;
   });
   for (size_t k = 0; k < ms.size(); ++k) tri_first[k + 1] += tri_first[k];
+  reserve_huge(s.tris, tri_first.back());
   s.tris.resize(tri_first.back());
   fsrc.resize(tri_first.back());
   tbb::parallel_for(size_t(0), ms.size(), [&](size_t k) {

@@ -699,7 +699,7 @@ class Engine {
   /// order differs, within a pass. Returns false if stopped (error limit or cancelled).
   bool run_batched(Output& out, uint64_t stop_faces, const std::function<bool()>& cancelled) {
     std::vector<uint32_t> hist;
-    std::vector<BItem> order;
+    HugeVector<BItem> order;
     for (uint32_t pass = 1; faces_ > stop_faces; ++pass) {
       if (cancelled && cancelled()) {
         cancelled_ = true;
@@ -807,7 +807,7 @@ class Engine {
   }
 
   /// Apply a batch (see run_batched); the collapses done.
-  uint64_t apply_batch(const std::vector<BItem>& order, uint32_t pass, Output& out) {
+  uint64_t apply_batch(const HugeVector<BItem>& order, uint32_t pass, Output& out) {
     // what each collapse did, in batch order: (index, faces removed)
     std::vector<std::vector<std::pair<uint32_t, uint32_t>>> done(parts_ + 1);
     if (parts_ > 1) {
