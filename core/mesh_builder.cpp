@@ -1,5 +1,7 @@
 #include "core/mesh_builder.h"
 
+#include "core/huge_alloc.h"
+
 #include <cmath>
 #include <limits>
 
@@ -186,8 +188,8 @@ void MeshBuilder::begin(const StreamHeader& header) {
   impl_->cattr.resize(md.corner_attributes.size());
   if (header.vertex_count) mesh_.reserve(*header.vertex_count, 0, 0);
   if (header.face_count) {
-    impl_->offsets.reserve(*header.face_count + 1);
-    impl_->indices.reserve(*header.face_count * 3);
+    reserve_huge(impl_->offsets, *header.face_count + 1);  // (huge pages: see reserve_huge)
+    reserve_huge(impl_->indices, *header.face_count * 3);
   }
 }
 
