@@ -8,6 +8,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -47,8 +48,16 @@ struct QueryState {
 bool query_fn(RTCPointQueryFunctionArguments* args) {
   auto* q = static_cast<QueryState*>(args->userPtr);
   const auto& t = q->bvh->tris[args->primID];
-  const double d2 = point_triangle_distance2(q->p, q->bvh->points[t[0]], q->bvh->points[t[1]],
-                                             q->bvh->points[t[2]]);
+  const Vec3 &a = q->bvh->points[t[0]], &b = q->bvh->points[t[1]], &c = q->bvh->points[t[2]];
+  // the triangle's box first: most triangles a query meets are farther than the best so far
+  double box2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double lo = std::min({a[k], b[k], c[k]}), hi = std::max({a[k], b[k], c[k]});
+    const double e = q->p[k] < lo ? lo - q->p[k] : q->p[k] > hi ? q->p[k] - hi : 0.0;
+    box2 += e * e;
+  }
+  if (box2 >= q->best2) return false;
+  const double d2 = point_triangle_distance2(q->p, a, b, c);
   if (d2 < q->best2) {
     q->best2 = d2;
     args->query->radius = static_cast<float>(std::sqrt(d2)) * 1.0001f + 1e-30f;
@@ -133,20 +142,51 @@ class Target {
     return bvh;
   }
 
+  /// What a run of queries from one source chunk remembers: the last query (its distance
+  /// bounds the next one's: d(p) <= d(q) + |p - q|, which prunes the BVH walk to a small
+  /// neighbourhood of p) and the BVHs it used last (no cache lock for them; they stay alive
+  /// while held, even if the cache lets them go).
+  struct Probe {
+    bool valid = false;
+    Vec3 p;
+    double d = 0;
+    static constexpr int kHeld = 4;
+    std::array<std::pair<uint32_t, std::shared_ptr<const ChunkBvh>>, kHeld> held;
+    int next = 0;
+    const ChunkBvh* find(uint32_t c) const {
+      for (const auto& [id, b] : held)
+        if (b && id == c) return b.get();
+      return nullptr;
+    }
+  };
+
   /// Distance from p (absolute coordinates) to the surface.
-  double distance(const Vec3& p_abs) {
+  double distance(const Vec3& p_abs, Probe& pr) {
     const Vec3 p = p_abs - origin_;
-    // chunks by distance of their bounds
+    // an upper bound from the last query (exact: the triangle inequality), else none
+    const double bound =
+        pr.valid ? pr.d + (p_abs - pr.p).norm() : std::numeric_limits<double>::infinity();
+    // the chunks whose bounds are nearer than that, nearest first
     order_.clear();
     for (uint32_t c = 0; c < bounds_.size(); ++c)
-      if (!bounds_[c].empty()) order_.emplace_back(bbox_dist(bounds_[c], p_abs), c);
+      if (!bounds_[c].empty()) {
+        const double d = bbox_dist(bounds_[c], p_abs);
+        if (d <= bound) order_.emplace_back(d, c);
+      }
     std::sort(order_.begin(), order_.end());
-    QueryState q{nullptr, p, std::numeric_limits<double>::infinity()};
+    // (if no triangle is nearer than the bound, the distance is the bound)
+    QueryState q{nullptr, p, std::isfinite(bound) ? bound * bound : bound};
     for (auto& [d, c] : order_) {
-      if (d * d >= q.best2) break;
-      auto bvh = get(c);
-      if (bvh->tris.empty()) continue;
-      q.bvh = bvh.get();
+      if (d * d > q.best2) break;
+      const ChunkBvh* b = pr.find(c);
+      if (!b) {
+        auto got = get(c);
+        b = got.get();
+        pr.held[pr.next] = {c, std::move(got)};
+        pr.next = (pr.next + 1) % Probe::kHeld;
+      }
+      if (b->tris.empty()) continue;
+      q.bvh = b;
       RTCPointQuery pq;
       pq.x = float(p.x()), pq.y = float(p.y()), pq.z = float(p.z());
       pq.time = 0;
@@ -154,9 +194,13 @@ class Target {
                                          : std::numeric_limits<float>::infinity();
       RTCPointQueryContext ctx;
       rtcInitPointQueryContext(&ctx);
-      rtcPointQuery(bvh->scene, &pq, &ctx, query_fn, &q);
+      rtcPointQuery(b->scene, &pq, &ctx, query_fn, &q);
     }
-    return std::sqrt(q.best2);
+    const double r = std::sqrt(q.best2);
+    pr.valid = std::isfinite(r);
+    pr.p = p_abs;
+    pr.d = r;
+    return r;
   }
 
  private:
@@ -231,8 +275,9 @@ void one_way(const ChunkedMesh& src, Target& dst, double density, uint64_t seed,
         std::uniform_real_distribution<double> U(0.0, 1.0);
         uint64_t n = 0;
         double mx = 0, s = 0, s2 = 0;
+        Target::Probe probe;
         auto measure = [&](const Vec3& p) {
-          const double d = dst.distance(p);
+          const double d = dst.distance(p, probe);
           ++n;
           mx = std::max(mx, d);
           s += d;

@@ -1,0 +1,133 @@
+// The Metro-style comparison: exact distances where they are known (a plane and its offset),
+// the same figures whatever the chunking of the measured-against surface, and each query's
+// nearest distance against a brute-force search over every triangle.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <random>
+
+#include "core/geometry.h"
+#include "ooc/chunked_mesh.h"
+#include "ooc/mesh_io.h"
+#include "ops/compare.h"
+#include "ops_test_util.h"
+#include "tools/synth.h"
+
+namespace fs = std::filesystem;
+using namespace meshpipe;
+
+namespace {
+
+/// An n x n grid of squares (two triangles each) over [0, size]^2 at height z, with each
+/// vertex's height moved by up to `noise` (a fixed seed).
+HalfedgeMesh grid(int n, double size, double z, double noise = 0, uint64_t seed = 1) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> U(-noise, noise);
+  HalfedgeMesh m;
+  std::vector<Vertex> v;
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i)
+      v.push_back(m.add_vertex(Vec3(size * i / n, size * j / n, z + (noise > 0 ? U(rng) : 0.0))));
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const Vertex a = v[j * (n + 1) + i], b = v[j * (n + 1) + i + 1], c = v[(j + 1) * (n + 1) + i],
+                   d = v[(j + 1) * (n + 1) + i + 1];
+      m.add_triangle(a, b, d);
+      m.add_triangle(a, d, c);
+    }
+  return m;
+}
+
+/// The distance from p to the nearest triangle of m, by trying every triangle.
+double brute_distance(const HalfedgeMesh& m, const Vec3& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (Face f : m.faces()) {
+    std::vector<Vec3> c;
+    for (Vertex v : m.vertices(f)) c.push_back(m.position(v));
+    for (size_t k = 1; k + 1 < c.size(); ++k)
+      best = std::min(best, point_triangle_distance2(p, c[0], c[k], c[k + 1]));
+  }
+  return std::sqrt(best);
+}
+
+}  // namespace
+
+TEST(Compare, APlaneAndItsOffsetAreThatFarApartEverywhere) {
+  const double h = 0.0125;
+  const ChunkedMesh a = ChunkedMesh::from_mesh(grid(20, 1.0, 0.0));
+  const ChunkedMesh b = ChunkedMesh::from_mesh(grid(7, 1.0, h));
+  CompareOptions co;
+  co.samples = 20000;
+  const CompareResult r = compare_meshes(a, b, co);
+  for (const DistanceStats* d : {&r.a_to_b, &r.b_to_a, &r.symmetric}) {
+    EXPECT_GE(d->samples, 20000u * 0.9);
+    EXPECT_NEAR(d->max, h, 1e-12) << to_text(r);
+    EXPECT_NEAR(d->mean, h, 1e-12) << to_text(r);
+    EXPECT_NEAR(d->rms, h, 1e-12) << to_text(r);
+  }
+  EXPECT_NEAR(r.diagonal, std::sqrt(2.0 + h * h), 1e-12);
+}
+
+TEST(Compare, TheFiguresDoNotDependOnHowTheOtherSurfaceIsChunked) {
+  // a bumpy sheet against a coarser bumpy sheet, the coarse one in memory and as a store of
+  // many chunks: the samples on the fine one are the same, so must be every distance
+  const HalfedgeMesh fine = grid(60, 1.0, 0.0, 0.01, 3);
+  const std::string file = test::temp_path("compare", "coarse.ply");
+  save_mesh(grid(17, 1.0, 0.002, 0.02, 4), file);
+  const HalfedgeMesh coarse = load_mesh(file).mesh;  // (as the store has it, to the bit)
+  const std::string store = test::import_test_store(file, test::temp_path("compare", "c.mps"), 64);
+  ChunkedMesh chunked = ChunkedMesh::open(store, 64 << 20);
+  ASSERT_GT(chunked.n_chunks(), 4u);
+  CompareOptions co;
+  co.samples = 50000;
+  const ChunkedMesh f = ChunkedMesh::from_mesh(fine), c = ChunkedMesh::from_mesh(coarse);
+  const CompareResult one = compare_meshes(f, c, co), many = compare_meshes(f, chunked, co);
+  EXPECT_EQ(one.a_to_b.samples, many.a_to_b.samples);
+  EXPECT_EQ(chunked.n_faces(), coarse.n_faces());
+  EXPECT_NEAR(one.a_to_b.max, many.a_to_b.max, 1e-12 * one.diagonal);
+  EXPECT_NEAR(one.a_to_b.mean, many.a_to_b.mean, 1e-12 * one.diagonal);
+  EXPECT_NEAR(one.a_to_b.rms, many.a_to_b.rms, 1e-12 * one.diagonal);
+  EXPECT_GT(one.a_to_b.max, 0.0);
+  fs::remove_all(store);
+  fs::remove(file);
+}
+
+TEST(Compare, EachDistanceIsTheNearestTriangles) {
+  // only the vertices are sampled (one area sample at most): the maximum over the fine sheet's
+  // vertices must be the brute-force one, and the mean over them too
+  const HalfedgeMesh fine = grid(24, 1.0, 0.0, 0.02, 7);
+  const HalfedgeMesh coarse = grid(9, 1.0, 0.001, 0.03, 8);
+  CompareOptions co;
+  co.samples = 1;
+  const CompareResult r =
+      compare_meshes(ChunkedMesh::from_mesh(fine), ChunkedMesh::from_mesh(coarse), co);
+  double mx = 0, sum = 0;
+  uint64_t n = 0;
+  for (Vertex v : fine.vertices()) {
+    const double d = brute_distance(coarse, fine.position(v));
+    mx = std::max(mx, d);
+    sum += d;
+    ++n;
+  }
+  ASSERT_GE(r.a_to_b.samples, n);
+  ASSERT_LE(r.a_to_b.samples, n + 1);
+  if (r.a_to_b.samples == n) {
+    EXPECT_NEAR(r.a_to_b.max, mx, 1e-12);
+    EXPECT_NEAR(r.a_to_b.mean, sum / double(n), 1e-12);
+  } else {  // the one area sample can only raise the maximum and add its own distance (< 0.1)
+    EXPECT_GE(r.a_to_b.max, mx - 1e-12);
+    const double extra = r.a_to_b.mean * double(r.a_to_b.samples) - sum;
+    EXPECT_GE(extra, -1e-9);
+    EXPECT_LT(extra, 0.1);
+  }
+  // and a run of queries far apart (the vertices of the coarse sheet, lifted): each exact
+  co.samples = 1;
+  HalfedgeMesh lifted = coarse;
+  for (Vertex v : lifted.vertices()) lifted.position(v).z() += 0.25;
+  const CompareResult up =
+      compare_meshes(ChunkedMesh::from_mesh(lifted), ChunkedMesh::from_mesh(fine), co);
+  double lmx = 0;
+  for (Vertex v : lifted.vertices()) lmx = std::max(lmx, brute_distance(fine, lifted.position(v)));
+  EXPECT_GE(up.a_to_b.max, lmx - 1e-12);
+  EXPECT_LT(up.a_to_b.max, 0.25 + 0.1);
+}
