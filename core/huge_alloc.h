@@ -1,4 +1,4 @@
-// An allocator for large, short-lived working arrays: blocks of 2 MiB and more are mapped
+// An allocator for large, short-lived working arrays: blocks of 1 MiB and more are mapped
 // directly (mmap, 2 MiB aligned) and advised as transparent huge pages (MADV_HUGEPAGE), which
 // cuts the page-fault cost of touching fresh memory (the dominant cost of building big arrays
 // on virtual machines), and unmapped when freed, so that they never linger in malloc's arenas
@@ -21,13 +21,16 @@ template <class T>
 struct HugeAllocator {
   using value_type = T;
   static constexpr size_t kHuge = size_t(2) << 20;
+  /// Blocks from this size on are mapped (a huge page for a block of half one: the faults of
+  /// 256 small pages cost more than the 1 MiB or less left unused).
+  static constexpr size_t kMapFrom = size_t(1) << 20;
   HugeAllocator() = default;
   template <class U>
   HugeAllocator(const HugeAllocator<U>&) {}
   static size_t mapped_size(size_t bytes) { return (bytes + 2 * kHuge - 1) / kHuge * kHuge; }
   T* allocate(size_t n) {
     const size_t bytes = n * sizeof(T);
-    if (bytes >= kHuge) {
+    if (bytes >= kMapFrom) {
       // over-map by one huge page and align inside; the head and tail are unmapped at once
       const size_t len = mapped_size(bytes);
       void* m = ::mmap(nullptr, len, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
@@ -46,7 +49,7 @@ struct HugeAllocator {
   }
   void deallocate(T* p, size_t n) {
     const size_t bytes = n * sizeof(T);
-    if (bytes >= kHuge)
+    if (bytes >= kMapFrom)
       ::munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
     else
       std::free(p);
