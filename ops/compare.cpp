@@ -160,19 +160,45 @@ class Target {
     }
   };
 
+  /// The chunks that can hold the nearest triangle of any point of `box`: every point of it is
+  /// within D = d(centre) + half the diagonal of the surface, so its nearest triangle lies in
+  /// a chunk whose bounds are within D of the box. (Each query then visits a few chunks, not
+  /// all the chunks of a big store.)
+  std::vector<uint32_t> near_chunks(const BBox& box) {
+    std::vector<uint32_t> out;
+    if (box.empty()) return out;
+    const Vec3 c = 0.5 * (box.min + box.max);
+    Probe pr;
+    const double D = distance(c, pr) + 0.5 * box.diagonal();
+    for (uint32_t k = 0; k < bounds_.size(); ++k) {
+      if (bounds_[k].empty()) continue;
+      const Vec3 gap =
+          (bounds_[k].min - box.max).cwiseMax(box.min - bounds_[k].max).cwiseMax(Vec3::Zero());
+      if (gap.norm() <= D * (1 + 1e-9)) out.push_back(k);
+    }
+    return out;
+  }
+
   /// Distance from p (absolute coordinates) to the surface.
-  double distance(const Vec3& p_abs, Probe& pr) {
+  /// `among`: the only chunks that can hold p's nearest triangle (see near_chunks), or null
+  /// for all.
+  double distance(const Vec3& p_abs, Probe& pr, const std::vector<uint32_t>* among = nullptr) {
     const Vec3 p = p_abs - origin_;
     // an upper bound from the last query (exact: the triangle inequality), else none
     const double bound =
         pr.valid ? pr.d + (p_abs - pr.p).norm() : std::numeric_limits<double>::infinity();
     // the chunks whose bounds are nearer than that, nearest first
     order_.clear();
-    for (uint32_t c = 0; c < bounds_.size(); ++c)
+    auto consider = [&](uint32_t c) {
       if (!bounds_[c].empty()) {
         const double d = bbox_dist(bounds_[c], p_abs);
         if (d <= bound) order_.emplace_back(d, c);
       }
+    };
+    if (among)
+      for (uint32_t c : *among) consider(c);
+    else
+      for (uint32_t c = 0; c < bounds_.size(); ++c) consider(c);
     std::sort(order_.begin(), order_.end());
     // (if no triangle is nearer than the bound, the distance is the bound)
     QueryState q{nullptr, p, std::isfinite(bound) ? bound * bound : bound};
@@ -276,8 +302,12 @@ void one_way(const ChunkedMesh& src, Target& dst, double density, uint64_t seed,
         uint64_t n = 0;
         double mx = 0, s = 0, s2 = 0;
         Target::Probe probe;
+        BBox box;
+        for (Vertex v : m.vertices())
+          if (!m.is_isolated(v)) box.add(m.position(v));
+        const std::vector<uint32_t> among = dst.near_chunks(box);
         auto measure = [&](const Vec3& p) {
-          const double d = dst.distance(p, probe);
+          const double d = dst.distance(p, probe, &among);
           ++n;
           mx = std::max(mx, d);
           s += d;

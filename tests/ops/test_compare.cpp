@@ -69,11 +69,11 @@ TEST(Compare, APlaneAndItsOffsetAreThatFarApartEverywhere) {
 }
 
 TEST(Compare, TheFiguresDoNotDependOnHowTheOtherSurfaceIsChunked) {
-  // a bumpy sheet against a coarser bumpy sheet, the coarse one in memory and as a store of
-  // many chunks: the samples on the fine one are the same, so must be every distance
+  // a bumpy sheet against a coarser, smaller bumpy sheet, the coarse one in memory and as a store
+  // of many chunks: the samples on the fine one are the same, so must be every distance
   const HalfedgeMesh fine = grid(60, 1.0, 0.0, 0.01, 3);
   const std::string file = test::temp_path("compare", "coarse.ply");
-  save_mesh(grid(17, 1.0, 0.002, 0.02, 4), file);
+  save_mesh(grid(17, 0.6, 0.002, 0.02, 4), file);    // (over a corner of the fine one)
   const HalfedgeMesh coarse = load_mesh(file).mesh;  // (as the store has it, to the bit)
   const std::string store = test::import_test_store(file, test::temp_path("compare", "c.mps"), 64);
   ChunkedMesh chunked = ChunkedMesh::open(store, 64 << 20);
@@ -88,6 +88,22 @@ TEST(Compare, TheFiguresDoNotDependOnHowTheOtherSurfaceIsChunked) {
   EXPECT_NEAR(one.a_to_b.mean, many.a_to_b.mean, 1e-12 * one.diagonal);
   EXPECT_NEAR(one.a_to_b.rms, many.a_to_b.rms, 1e-12 * one.diagonal);
   EXPECT_GT(one.a_to_b.max, 0.0);
+  // the fine sheet chunked too: each of its chunks queries only the coarse chunks near it,
+  // and must find what the whole coarse sheet gives
+  const std::string ffile = test::temp_path("compare", "fine.ply");
+  save_mesh(fine, ffile);
+  const std::string fstore =
+      test::import_test_store(ffile, test::temp_path("compare", "f.mps"), 256);
+  ChunkedMesh fchunked = ChunkedMesh::open(fstore, 64 << 20);
+  ASSERT_GT(fchunked.n_chunks(), 8u);
+  const CompareResult whole = compare_meshes(fchunked, c, co),
+                      parts = compare_meshes(fchunked, chunked, co);
+  EXPECT_EQ(whole.a_to_b.samples, parts.a_to_b.samples);
+  EXPECT_NEAR(whole.a_to_b.max, parts.a_to_b.max, 1e-12 * one.diagonal);
+  EXPECT_NEAR(whole.a_to_b.mean, parts.a_to_b.mean, 1e-12 * one.diagonal);
+  EXPECT_NEAR(whole.a_to_b.mean, one.a_to_b.mean, 0.05 * one.a_to_b.mean);  // other samples
+  fs::remove_all(fstore);
+  fs::remove(ffile);
   fs::remove_all(store);
   fs::remove(file);
 }
