@@ -3,7 +3,10 @@
 // cuts the page-fault cost of touching fresh memory (the dominant cost of building big arrays
 // on virtual machines), and unmapped when freed, so that they never linger in malloc's arenas
 // (which would keep them resident after a pass and break the memory budget). Smaller blocks
-// come from malloc as usual.
+// come from malloc as usual. Elements are default-initialized: `resize(n)` or `HugeVector<T>(n)`
+// of plain numbers leaves them unwritten (and fresh pages untouched, for the caller's parallel
+// loop to write first: the first writes of fresh memory are most of the cost of a big array
+// on a virtual machine). Write what you read; pass a value to have one.
 #pragma once
 
 #include <sys/mman.h>
@@ -13,6 +16,8 @@
 #include <cstdlib>
 #include <iterator>
 #include <new>
+#include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace meshpipe {
@@ -53,6 +58,15 @@ struct HugeAllocator {
       ::munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
     else
       std::free(p);
+  }
+  /// Default-initialization (nothing written for plain numbers); other constructions as usual.
+  template <class U>
+  void construct(U* p) noexcept(std::is_nothrow_default_constructible<U>::value) {
+    ::new (static_cast<void*>(p)) U;
+  }
+  template <class U, class... Args>
+  void construct(U* p, Args&&... args) {
+    ::new (static_cast<void*>(p)) U(std::forward<Args>(args)...);
   }
   template <class U>
   bool operator==(const HugeAllocator<U>&) const {

@@ -44,9 +44,10 @@ uint64_t Curve::faces_at(double e, uint64_t faces_before) const {
 namespace {
 
 /// Symmetric 4x4 quadric as 10 coefficients, plus the weight (area) it stands for.
+/// (Trivial, so that a big array of them is not written twice: `Quadric q{}` is zero.)
 struct Quadric {
-  double a[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0};  // xx xy xz xw yy yz yw zz zw ww
-  double w = 0;
+  double a[10];  // xx xy xz xw yy yz yw zz zw ww
+  double w;
   void add_plane(const Vec3& n, double d, double weight) {
     const double p[4] = {n.x(), n.y(), n.z(), d};
     int k = 0;
@@ -335,7 +336,8 @@ class Engine {
                          [&] { count(mid, uint32_t(nt_), fill_.data()); });
     // vt_off_[v + 1] holds v's count in the first half, fill_[v] in the second: offsets, and
     // where each half starts in each list
-    fill2_.resize(nv_);
+    fill2_.clear();
+    fill2_.resize(nv_);  // (unwritten: every entry is written below)
     uint32_t run = 0;
     for (size_t v = 0; v < nv_; ++v) {
       const uint32_t a = vt_off_[v + 1], b = fill_[v];
@@ -345,7 +347,8 @@ class Engine {
       run += a + b;
     }
     vt_off_[nv_] = run;
-    vt_.resize(run);
+    vt_.clear();
+    vt_.resize(run);  // (unwritten: both halves' threads write every entry)
     auto put = [&](uint32_t b, uint32_t e, uint32_t* at) {
       for (uint32_t t = b; t < e; ++t)
         if (tri_alive_[t])
@@ -451,12 +454,13 @@ class Engine {
   bool has(uint32_t t, uint32_t v) const { return T_[t][0] == v || T_[t][1] == v || T_[t][2] == v; }
 
   void build_quadrics() {
-    Q_.resize(nv_);
+    Q_.clear();
+    Q_.resize(nv_);  // (unwritten: each vertex's quadric is written below, in parallel)
     // each vertex sums the planes of its triangles (in parallel, in list order)
     tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
                       [&](const tbb::blocked_range<uint32_t>& r) {
                         for (uint32_t v = r.begin(); v != r.end(); ++v) {
-                          Quadric q;
+                          Quadric q{};
                           for (uint32_t t : tris_of(v)) {
                             const auto& x = T_[t];
                             Vec3 n = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
@@ -509,7 +513,7 @@ class Engine {
     std::vector<Vec3> moved(free_v.size());
     auto after = [&](uint32_t x) -> const Vec3& { return slot[x] == ~0u ? P_[x] : moved[slot[x]]; };
     // each input vertex's face and barycentric coordinates there
-    HugeVector<uint32_t> s_tri(nv_, ~0u);
+    HugeVector<uint32_t> s_tri(nv_);            // (unwritten: each round writes all, in parallel)
     HugeVector<std::array<float, 2>> s_w(nv_);  // of corners 1 and 2 (corner 0: the rest)
     HugeVector<uint32_t> ts_off, ts;
     std::vector<uint32_t> live;
