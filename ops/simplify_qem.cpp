@@ -167,6 +167,9 @@ constexpr size_t kPartMinVertices = 50000;
 /// A batched pass considers at most this fraction of its candidates (cheapest first).
 constexpr double kBatchFraction = 0.5;
 
+/// Groups of candidate blocks the batch's counting sort runs in parallel over.
+constexpr size_t kSortGroups = 16;
+
 class Engine {
  public:
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
@@ -721,17 +724,38 @@ class Engine {
       const size_t k =
           std::max<size_t>(1, std::min<size_t>(goal_collapses, size_t(kBatchFraction * double(n))));
       constexpr size_t kBuckets = BucketQueue<Item>::kPerOctave * BucketQueue<Item>::kOctaves + 1;
-      hist.assign(kBuckets + 1, 0);
-      for (const auto& b : blocks)
-        for (const BItem& it : b) ++hist[it.bucket + 1];
+      // a counting sort of the buckets up to `last` (stable: deterministic), in parallel over
+      // groups of consecutive blocks: each group's histogram, then where each group starts in
+      // each bucket, then each group places its own (the order of one serial sort)
+      const size_t nbk = blocks.size(), groups = std::min<size_t>(nbk, kSortGroups);
+      auto group_first = [&](size_t g) { return nbk * g / groups; };
+      group_hist_.resize(groups);
+      tbb::parallel_for(size_t(0), groups, [&](size_t g) {
+        std::vector<uint32_t>& h = group_hist_[g];
+        h.assign(kBuckets, 0);
+        for (size_t b = group_first(g); b < group_first(g + 1); ++b)
+          for (const BItem& it : blocks[b]) ++h[it.bucket];
+      });
+      hist.assign(kBuckets + 1, 0);  // hist[j + 1]: the count of bucket j
+      for (size_t g = 0; g < groups; ++g)
+        for (size_t j = 0; j < kBuckets; ++j) hist[j + 1] += group_hist_[g][j];
       size_t last = 0, cum = 0;
       while (last < kBuckets && cum + hist[last + 1] < k) cum += hist[++last];
-      // counting sort of the buckets up to `last` (stable: deterministic)
-      for (size_t i = 1; i <= last + 1; ++i) hist[i] += hist[i - 1];
-      order.resize(hist[last + 1]);
-      for (const auto& b : blocks)
-        for (const BItem& it : b)
-          if (it.bucket <= last) order[hist[it.bucket]++] = it;
+      for (size_t i = 1; i <= last + 1; ++i) hist[i] += hist[i - 1];  // hist[j]: bucket j's start
+      order.clear();
+      order.resize(hist[last + 1]);       // (unwritten: every entry is placed below)
+      for (size_t j = 0; j <= last; ++j)  // each group's start in each bucket
+        for (size_t g = 0, at = hist[j]; g < groups; ++g) {
+          const uint32_t c = group_hist_[g][j];
+          group_hist_[g][j] = uint32_t(at);
+          at += c;
+        }
+      tbb::parallel_for(size_t(0), groups, [&](size_t g) {
+        std::vector<uint32_t>& at = group_hist_[g];
+        for (size_t b = group_first(g); b < group_first(g + 1); ++b)
+          for (const BItem& it : blocks[b])
+            if (it.bucket <= last) order[at[it.bucket]++] = it;
+      });
       // At most what cannot overshoot the stop (a collapse removes at most two faces), and up
       // to the first over the error limit: the pass then does not depend on the order the
       // parts are applied in.
@@ -1189,9 +1213,10 @@ class Engine {
   std::vector<std::vector<uint32_t>> vtris_;         // growing lists (greedy), by gslot_
   HugeVector<uint32_t> gslot_;                       // each vertex's list in vtris_ (0: empty)
   bool greedy_ = false, record_ = false, cancelled_ = false;
-  std::vector<std::vector<BItem>> blocks_;  // candidates of the batched passes
-  uint32_t last_pass_ = 0;                  // the last batched pass (0: none)
-  HugeVector<uint16_t> part_;               // spatial part of each vertex (batched passes)
+  std::vector<std::vector<BItem>> blocks_;         // candidates of the batched passes
+  std::vector<std::vector<uint32_t>> group_hist_;  // the batch sort's counts, per group of blocks
+  uint32_t last_pass_ = 0;                         // the last batched pass (0: none)
+  HugeVector<uint16_t> part_;                      // spatial part of each vertex (batched passes)
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
