@@ -19,7 +19,8 @@ struct CompareOptions {
   uint64_t samples = 0;
   /// Seed of the sampling (the same seed gives the same samples).
   uint64_t seed = 1;
-  /// Bytes for the distance-query structures (BVHs) of the other surface's chunks;
+  /// Bytes for the distance-query structures (BVHs) of the other surface's chunks, kept
+  /// under it least recently used first (each thread also holds the few it is querying);
   /// 0 = 1 GiB.
   uint64_t memory_budget = 0;
   /// Fraction done; false cancels (throws Cancelled).
