@@ -44,6 +44,19 @@ uint64_t Curve::faces_at(double e, uint64_t faces_before) const {
 namespace {
 
 /// Symmetric 4x4 quadric as 10 coefficients, plus the weight (area) it stands for.
+/// `v` resized to `n` elements, element i = value(i), written in parallel (the first writes to
+/// fresh pages, page faults and zeroing, are much of the cost of a big array here: the cores
+/// share them).
+template <class T, class F>
+void parallel_fill(HugeVector<T>& v, size_t n, F&& value) {
+  v.clear();
+  v.resize(n);  // (default-initialized: unwritten)
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, size_t(1) << 16),
+                    [&](const tbb::blocked_range<size_t>& r) {
+                      for (size_t i = r.begin(); i != r.end(); ++i) v[i] = value(i);
+                    });
+}
+
 /// (Trivial, so that a big array of them is not written twice: `Quadric q{}` is zero.)
 struct Quadric {
   double a[10];  // xx xy xz xw yy yz yw zz zw ww
@@ -176,20 +189,18 @@ class Engine {
          const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input,
          const uint32_t* input_map = nullptr)
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
-    locked_.assign(locked.begin(), locked.end());
-    locked_.resize(nv_, 0);
-    seam_.assign(nv_, 0);
-    for (size_t i = 0; i < nv_; ++i) seam_[i] = locked_[i] == 2;
-    tri_alive_.assign(nt_, 1);
-    mark_.assign(nv_, 0);
-    vert_alive_.assign(nv_, 0);
-    stamp_.assign(nv_, 0);
-    touched_.assign(nv_, 0);
+    // (fresh arrays, first written by both cores: see parallel_fill)
+    const size_t nl = locked.size();
+    parallel_fill(locked_, nv_, [&](size_t i) { return i < nl ? locked[i] : uint8_t(0); });
+    parallel_fill(seam_, nv_, [&](size_t i) { return uint8_t(locked_[i] == 2); });
+    parallel_fill(tri_alive_, nt_, [](size_t) { return uint8_t(1); });
+    parallel_fill(mark_, nv_, [](size_t) { return 0u; });
+    parallel_fill(stamp_, nv_, [](size_t) { return 0u; });
+    parallel_fill(touched_, nv_, [](size_t) { return 0u; });
     build_lists();
-    for (uint32_t v = 0; v < nv_; ++v) vert_alive_[v] = vt_off_[v + 1] > vt_off_[v];
+    parallel_fill(vert_alive_, nv_, [&](size_t v) { return uint8_t(vt_off_[v + 1] > vt_off_[v]); });
     if (L_.fit_iterations > 0) {
-      parent_.resize(nv_);
-      for (uint32_t v = 0; v < nv_; ++v) parent_[v] = v;
+      parallel_fill(parent_, nv_, [](size_t v) { return uint32_t(v); });
       if (input && input->size() == nv_) {
         orig_ = input->data();
         orig_map_ = input_map;
@@ -328,8 +339,8 @@ class Engine {
   /// counters; the first half's triangles come first in every list: the serial order.)
   void build_lists() {
     const uint32_t mid = uint32_t(nt_ / 2);
-    vt_off_.assign(nv_ + 1, 0);
-    fill_.assign(nv_, 0);
+    parallel_fill(vt_off_, nv_ + 1, [](size_t) { return 0u; });
+    parallel_fill(fill_, nv_, [](size_t) { return 0u; });
     auto count = [&](uint32_t b, uint32_t e, uint32_t* n) {
       for (uint32_t t = b; t < e; ++t)
         if (tri_alive_[t])
@@ -407,7 +418,7 @@ class Engine {
   /// Each vertex looks at its own edges (in parallel, writing only its own flags); a boundary
   /// halfedge is listed by its tail.
   void classify_edges() {
-    boundary_.assign(nv_, 0);
+    parallel_fill(boundary_, nv_, [](size_t) { return uint8_t(0); });
     constexpr uint32_t kBlock = 4096;
     const uint32_t nb = uint32_t((nv_ + kBlock - 1) / kBlock);
     std::vector<std::vector<std::pair<uint64_t, uint32_t>>> found(nb);
