@@ -43,7 +43,6 @@ uint64_t Curve::faces_at(double e, uint64_t faces_before) const {
 
 namespace {
 
-/// Symmetric 4x4 quadric as 10 coefficients, plus the weight (area) it stands for.
 /// `v` resized to `n` elements, element i = value(i), written in parallel (the first writes to
 /// fresh pages, page faults and zeroing, are much of the cost of a big array here: the cores
 /// share them).
@@ -57,6 +56,7 @@ void parallel_fill(HugeVector<T>& v, size_t n, F&& value) {
                     });
 }
 
+/// Symmetric 4x4 quadric as 10 coefficients, plus the weight (area) it stands for.
 /// (Trivial, so that a big array of them is not written twice: `Quadric q{}` is zero.)
 struct Quadric {
   double a[10];  // xx xy xz xw yy yz yw zz zw ww
