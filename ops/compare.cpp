@@ -292,8 +292,9 @@ double total_area(const ChunkedMesh& m, std::atomic<uint64_t>& faces) {
 }
 
 /// Sample `src` (vertices + `density` samples per unit area) and measure against `dst`.
-void one_way(const ChunkedMesh& src, Target& dst, double density, uint64_t seed, Accum& acc,
-             const ProgressFn& progress) {
+/// `src_bounds`: the bounds of src's chunks (its own Target's).
+void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target& dst,
+             double density, uint64_t seed, Accum& acc, const ProgressFn& progress) {
   src.for_each_chunk(
       [&](const Chunk& ch) {
         const HalfedgeMesh& m = ch.mesh;
@@ -302,10 +303,7 @@ void one_way(const ChunkedMesh& src, Target& dst, double density, uint64_t seed,
         uint64_t n = 0;
         double mx = 0, s = 0, s2 = 0;
         Target::Probe probe;
-        BBox box;
-        for (Vertex v : m.vertices())
-          if (!m.is_isolated(v)) box.add(m.position(v));
-        const std::vector<uint32_t> among = dst.near_chunks(box);
+        const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
         auto measure = [&](const Vec3& p) {
           const double d = dst.distance(p, probe, &among);
           ++n;
@@ -369,8 +367,8 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     p1 = [&](double f) { return opt.progress(0.5 * f); };
     p2 = [&](double f) { return opt.progress(0.5 + 0.5 * f); };
   }
-  one_way(a, tb, area_a > 0 ? double(n_samples) / area_a : 0.0, opt.seed, ab, p1);
-  one_way(b, ta, area_b > 0 ? double(n_samples) / area_b : 0.0, opt.seed + 1, ba, p2);
+  one_way(a, ta.bounds(), tb, area_a > 0 ? double(n_samples) / area_a : 0.0, opt.seed, ab, p1);
+  one_way(b, tb.bounds(), ta, area_b > 0 ? double(n_samples) / area_b : 0.0, opt.seed + 1, ba, p2);
   r.a_to_b = ab.stats();
   r.b_to_a = ba.stats();
   r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
