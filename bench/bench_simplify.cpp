@@ -123,9 +123,9 @@ int main(int argc, char** argv) {
       // three runs of one tool and then three of the next would compare the drift).
       std::vector<unsigned> mo_out(idx.size());
       size_t mo_n = 0;
-      HalfedgeMesh mem;
+      HalfedgeMesh mem, memq;
       std::optional<ChunkedMesh> cm;
-      std::vector<double> t_mo, t_mem, t_store;
+      std::vector<double> t_mo, t_mem, t_memq, t_store;
       for (int run = 0; run < runs; ++run) {
         {  // meshoptimizer 0.18, no error limit
           const double t = now();
@@ -140,6 +140,15 @@ int main(int argc, char** argv) {
           const double t = now();
           simplify(mem, nullptr, o);
           t_mem.push_back(now() - t);
+        }
+        {  // the same with the quadric cost (the faster option)
+          memq = original;
+          SimplifyOptions o;
+          o.ratio = ratio;
+          o.cost = SimplifyCost::kQuadric;
+          const double t = now();
+          simplify(memq, nullptr, o);
+          t_memq.push_back(now() - t);
         }
         {  // MeshPipe on a store of chunks (import not timed: it is done once per scan)
           cm.reset();
@@ -165,6 +174,11 @@ int main(int argc, char** argv) {
       {
         const ChunkedMesh view = ChunkedMesh::from_mesh(mem);
         row(size, F, ratio, "meshpipe (memory)", median(t_mem), mem.n_faces(),
+            compare_meshes(orig_view, view, co));
+      }
+      {
+        const ChunkedMesh view = ChunkedMesh::from_mesh(memq);
+        row(size, F, ratio, "meshpipe (quadric)", median(t_memq), memq.n_faces(),
             compare_meshes(orig_view, view, co));
       }
       row(size, F, ratio, "meshpipe (store)", median(t_store), cm->n_faces(),

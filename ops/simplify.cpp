@@ -65,6 +65,7 @@ qem::Limits limits_of(const SimplifyOptions& o) {
   L.normal_deviation_deg = o.normal_deviation;
   L.hausdorff = o.hausdorff_error;
   L.max_valence = o.max_valence;
+  L.volume_cost = o.cost == SimplifyCost::kVolume;
   // fitting moves vertices after the guards have checked them: only without such guards
   const bool guarded =
       o.aspect_ratio > 0 || o.edge_length > 0 || o.normal_deviation > 0 || o.hausdorff_error > 0;

@@ -124,6 +124,18 @@ struct Cone {
 
 constexpr double kBoundaryWeight = 10.0;
 
+/// Share of the input quadric in the volume cost (see Engine::volume_quadric). Measured on the
+/// bunny at 10% and 1%: 0.01-0.07 give the same mean error, 0.3 and more raise it towards the
+/// quadric cost's; 0 lets the largest error grow.
+constexpr double kVolumeMemory = 0.03;
+/// The same for an edge with a vertex on a boundary, where the input quadric holds the
+/// boundary planes that keep an open boundary's shape (the volume a face sweeps says little
+/// about it, and memoryless boundary terms let a noisy border drift). Largest error of the
+/// 1M-face synthetic scan (open, jagged border) at 10% / 1%: 0.106 / 0.236% at 3, 0.056 /
+/// 0.208% at 100, 0.041 / 0.163% at 300 (the quadric cost's: 0.041 / 0.228%); the bunny's at
+/// 1%: 0.89% at 3, 1.06% at 300.
+constexpr double kVolumeMemoryBoundary = 300.0;
+
 /// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
 /// octave wide, about 2%): push and pop in O(1) amortized. Within a bucket the order is
 /// arbitrary, which matters less than the stale entries a lazy binary heap would sift.
@@ -149,6 +161,8 @@ class BucketQueue {
   }
   bool empty() const { return size_ == 0; }
   size_t size() const { return size_; }
+  /// The bucket the last pop() came from (or below every entry's).
+  size_t lowest() const { return lowest_; }
   Item pop() {
     while (buckets_[lowest_].empty()) ++lowest_;
     Item it = buckets_[lowest_].back();
@@ -773,7 +787,13 @@ class Engine {
       bool stop_after = false;
       order.resize(
           std::min<size_t>(order.size(), std::max<uint64_t>(1, (faces_ - stop_faces) / 2)));
-      if (L_.max_error > 0)
+      if (L_.max_error > 0 && L_.volume_cost) {
+        // the error of a collapse does not grow with its volume cost: those over the limit
+        // are left out, the rest go on
+        order.erase(std::remove_if(order.begin(), order.end(),
+                                   [&](const BItem& it) { return it.error > L_.max_error; }),
+                    order.end());
+      } else if (L_.max_error > 0)
         for (size_t i = 0; i < order.size(); ++i)
           if (order[i].error > L_.max_error) {
             order.resize(i);
@@ -976,7 +996,16 @@ class Engine {
         continue;
       Cand c;
       if (!evaluate(it.u, it.v, c)) continue;
-      if (L_.max_error > 0 && c.error > L_.max_error) break;
+      // a memoryless cost grows when a neighbour collapses: an entry that has become dearer
+      // goes back into the queue at its new cost
+      if (L_.volume_cost && BucketQueue<Item>::bucket(c.cost) > heap_.lowest() + 1) {
+        heap_.push(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
+        continue;
+      }
+      if (L_.max_error > 0 && c.error > L_.max_error) {
+        if (L_.volume_cost) continue;  // (see run_batched)
+        break;
+      }
       if (!collapse_ok(c.u, c.v, c.p)) continue;
       do_collapse(c.u, c.v, c.p);
       note_collapse(out, c);
@@ -998,11 +1027,13 @@ class Engine {
     const bool ba = boundary_[a], bb = boundary_[b];
     Quadric q = Q_[a];
     q += Q_[b];
+    // what the collapse is costed and placed by
+    const Quadric c = L_.volume_cost ? volume_quadric(a, b, q) : q;
     best.cost = std::numeric_limits<double>::infinity();
     auto consider = [&](uint32_t u, uint32_t v, const Vec3& p) {
-      const double c = q.eval(p);
-      if (c < best.cost) {
-        best.cost = c;
+      const double e = c.eval(p);
+      if (e < best.cost) {
+        best.cost = e;
         best.u = u;
         best.v = v;
         best.p = p;
@@ -1019,7 +1050,7 @@ class Engine {
     } else {
       if (ba && !is_boundary_edge(a, b)) return false;
       Vec3 opt;
-      if (q.optimum(opt)) {
+      if (c.optimum(opt)) {
         consider(a, b, opt);
       } else {
         consider(a, b, P_[b]);
@@ -1028,8 +1059,42 @@ class Engine {
       }
     }
     if (!std::isfinite(best.cost)) return false;
-    best.error = q.w > 0 ? std::sqrt(std::max(0.0, best.cost) / q.w) : 0.0;
+    best.cost = std::max(0.0, best.cost);
+    const double d2 = L_.volume_cost ? q.eval(best.p) : best.cost;
+    best.error = q.w > 0 ? std::sqrt(std::max(0.0, d2) / q.w) : 0.0;
     return true;
+  }
+
+  /// The memoryless volume objective of collapsing edge (a, b) (Lindstrom-Turk), as a
+  /// quadric in the new position: for each live triangle around a or b, (N.p - N.x0)^2 with
+  /// N = (x1 - x0) x (x2 - x0), six times the volume the triangle sweeps when its corner
+  /// moves to p, squared; plus kVolumeMemory of the edge's input quadric `q` in the same
+  /// units (its mean squared distance, q / q.w, times the sum of |N|^2): the pull towards
+  /// the input surface that keeps a long run of collapses from drifting.
+  Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric& q) const {
+    // (summed in locals: the compiler keeps them in registers)
+    double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
+    auto add = [&](uint32_t t) {
+      const auto& x = T_[t];
+      const Vec3 &p0 = P_[x[0]], &p1 = P_[x[1]], &p2 = P_[x[2]];
+      const Vec3 n = (p1 - p0).cross(p2 - p0);
+      const double nx = n.x(), ny = n.y(), nz = n.z(), d = -n.dot(p0);
+      xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
+      yy += ny * ny, yz += ny * nz, yw += ny * d;
+      zz += nz * nz, zw += nz * d, ww += d * d;
+    };
+    for (uint32_t t : tris_of(a))
+      if (tri_alive_[t]) add(t);
+    for (uint32_t t : tris_of(b))
+      if (tri_alive_[t] && !has(t, a)) add(t);
+    Quadric c{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
+    if (q.w > 0) {
+      const double share = boundary_[a] || boundary_[b] ? kVolumeMemoryBoundary : kVolumeMemory;
+      const double k = share * (c.a[0] + c.a[4] + c.a[7]) / q.w;
+      for (int i = 0; i < 10; ++i) c.a[i] += k * q.a[i];
+    }
+    c.w = q.w;
+    return c;
   }
 
   static double aspect(const Vec3& a, const Vec3& b, const Vec3& c) {

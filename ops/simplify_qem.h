@@ -19,6 +19,8 @@ struct Limits {
   unsigned max_valence = 0;
   unsigned fit_iterations = 0;  ///< rounds of fitting the free vertices to the input at the end
   bool lock_boundary = false;   ///< lock the vertices on boundary edges (found by the engine)
+  bool volume_cost = false;     ///< cost and place by the memoryless volume objective (else
+                                ///< by the input's quadrics alone)
 };
 
 /// The error curve of a run: after each collapse, the largest error so far and the faces left.

@@ -1015,7 +1015,7 @@ void bind_simplification(py::module_& m) {
   struct MeshSimplification {};
   py::class_<MeshSimplification> c(
       m, "MeshSimplification",
-      "Quadric-error edge collapse simplification (Garland-Heckbert) with the quality guards\n"
+      "Edge collapse simplification (volume or quadric cost) with the quality guards\n"
       "of the paper's Listing 9; on a ChunkedMesh chunk by chunk in parallel, seams locked,\n"
       "the error budget shared by all chunks.");
   c.def_static(
@@ -1023,7 +1023,7 @@ void bind_simplification(py::module_& m) {
       [](py::object mesh, py::object selection, uint64_t n_vertices, double aspect_ratio,
          double edge_length, unsigned max_valence, double normal_deviation, double hausdorff_error,
          uint64_t n_faces, double ratio, double max_error, bool lock_boundary,
-         unsigned fit_iterations) {
+         unsigned fit_iterations, const std::string& cost) {
         SimplifyOptions o;
         o.n_vertices = n_vertices;
         o.aspect_ratio = aspect_ratio;
@@ -1036,6 +1036,12 @@ void bind_simplification(py::module_& m) {
         o.max_error = max_error;
         o.lock_boundary = lock_boundary;
         o.fit_iterations = fit_iterations;
+        if (cost == "volume")
+          o.cost = SimplifyCost::kVolume;
+        else if (cost == "quadric")
+          o.cost = SimplifyCost::kQuadric;
+        else
+          throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
         const PySelection* sel = nullptr;
         if (!selection.is_none()) {
           sel = &selection.cast<const PySelection&>();
@@ -1071,16 +1077,18 @@ void bind_simplification(py::module_& m) {
       py::arg("aspect_ratio") = 0.0, py::arg("edge_length") = 0.0, py::arg("max_valence") = 0,
       py::arg("normal_deviation") = 0.0, py::arg("hausdorff_error") = 0.0, py::arg("n_faces") = 0,
       py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
-      py::arg("fit_iterations") = 2,
+      py::arg("fit_iterations") = 2, py::arg("cost") = "volume",
       "simplify(mesh, selection=None, n_vertices=0, aspect_ratio=0, edge_length=0,\n"
       "         max_valence=0, normal_deviation=0, hausdorff_error=0, n_faces=0, ratio=0,\n"
-      "         max_error=0, lock_boundary=False, fit_iterations=2)\n"
+      "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume')\n"
       "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
       "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
       "ratio (default half the faces); max_error stops earlier. Guards (0 = off): aspect ratio\n"
       "(1 = equilateral), longest new edge, vertex valence, normal deviation in degrees,\n"
       "Hausdorff distance to the original vertices. fit_iterations: rounds of moving the free\n"
       "vertices to fit the input surface at the end (0 = off; not with the guards).\n"
+      "cost: 'volume' (Lindstrom-Turk's memoryless volume cost with a share of the input's\n"
+      "quadrics: the lowest mean error) or 'quadric' (Garland-Heckbert alone: faster).\n"
       "Returns faces/vertices before and after,\n"
       "the largest collapse error, time and per-pass figures.");
 }

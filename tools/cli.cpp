@@ -57,11 +57,14 @@ const char* kUsage =
     "      run a Python pipeline script with the meshpipe module (sys.argv = SCRIPT ARGS);\n"
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
-    "           [--lock-boundary] [--fit N] [--memory SIZE] [--tmp DIR]\n"
-    "      quadric-error simplification; IN and OUT are both files or both stores (a store is\n"
+    "           [--lock-boundary] [--fit N] [--cost volume|quadric] [--memory SIZE]\n"
+    "           [--tmp DIR]\n"
+    "      edge-collapse simplification; IN and OUT are both files or both stores (a store is\n"
     "      simplified chunk by chunk within SIZE, seams locked and then regrouped; a file too\n"
     "      big for SIZE goes through a temporary store in DIR, default beside OUT); --fit N\n"
-    "      rounds of fitting the vertices to the input at the end (default 2, 0 = off)\n"
+    "      rounds of fitting the vertices to the input at the end (default 2, 0 = off);\n"
+    "      --cost: the memoryless volume cost (default, lowest mean error) or the input's\n"
+    "      quadrics alone (faster)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
     "      Metro-style symmetric surface distance between two files or stores: max\n"
     "      (Hausdorff), mean and RMS, absolute and as % of the bounding-box diagonal\n"
@@ -340,7 +343,8 @@ constexpr uint64_t kInMemoryBytesPerFace = 320;
 constexpr uint64_t kFileBytesPerFaceMin = 16;
 
 int cmd_simplify(int argc, char** argv) {
-  Args a = parse(argc, argv, 2, {"ratio", "faces", "vertices", "max-error", "fit", "memory", "tmp"},
+  Args a = parse(argc, argv, 2,
+                 {"ratio", "faces", "vertices", "max-error", "fit", "cost", "memory", "tmp"},
                  {"lock-boundary", "stats"});
   if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
   const std::string &in = a.positional[0], &out = a.positional[1];
@@ -354,6 +358,15 @@ int cmd_simplify(int argc, char** argv) {
     throw UsageError("simplify needs a target: --ratio, --faces, --vertices or --max-error");
   if (o.max_error && !o.ratio && !o.n_faces && !o.n_vertices) o.n_faces = 1;
   o.lock_boundary = a.options.count("lock-boundary") > 0;
+  if (a.options.count("cost")) {
+    const std::string& c = a.options["cost"];
+    if (c == "volume")
+      o.cost = SimplifyCost::kVolume;
+    else if (c == "quadric")
+      o.cost = SimplifyCost::kQuadric;
+    else
+      throw UsageError("simplify: --cost takes volume or quadric, not '" + c + "'");
+  }
   if (a.options.count("fit")) {
     const double f = num("fit");
     if (!(f >= 0 && f <= 16 && f == std::floor(f)))
