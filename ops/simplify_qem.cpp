@@ -5,6 +5,11 @@
 // Kobbelt, Campagna, Seidel 1998): normal cones for normal deviation, original vertices kept
 // as samples on the faces for the Hausdorff guard, aspect ratio, edge length and valence.
 //
+// The default cost is the memoryless volume objective of P. Lindstrom and G. Turk, "Fast and
+// Memory Efficient Polygonal Simplification", IEEE Visualization 1998 (the squared volume each
+// current face sweeps when its corner moves, summed over the edge's faces), with a share of
+// the input's quadrics to keep a long run from drifting; the quadrics alone are the option.
+//
 // Order of the collapses: batched passes first (every edge costed in parallel, the cheapest
 // half applied in cost order in spatial parts on every core, skipping edges whose vertices
 // already changed in the pass — the independent-set idea of parallel decimation, here with

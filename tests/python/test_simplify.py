@@ -49,6 +49,23 @@ def test_ratio_on_a_store_meets_the_target_and_commits(tmp_path):
     assert mp.load(out).is_valid_topology()
 
 
+@needs_bunny
+def test_cost_volume_is_the_default_and_quadric_an_option():
+    faces = {}
+    for cost in (None, "volume", "quadric"):
+        mesh = mp.load(BUNNY)
+        kw = {} if cost is None else {"cost": cost}
+        r = mp.MeshSimplification.simplify(mesh, ratio=0.1, **kw)
+        assert abs(r["faces_after"] - 6945) <= 70 and mesh.is_valid_topology()
+        faces[cost] = np.asarray(mesh.face_indices())
+        pts = np.asarray(mesh.points())
+        faces[cost] = (faces[cost].tobytes(), pts.tobytes())
+    assert faces[None] == faces["volume"]  # the default is the volume cost
+    assert faces["quadric"] != faces["volume"]
+    with pytest.raises(ValueError, match="cost"):
+        mp.MeshSimplification.simplify(mp.load(BUNNY), ratio=0.1, cost="volumes")
+
+
 def test_bad_arguments_raise():
     mesh = mp.Mesh()
     with pytest.raises(ValueError):
@@ -84,6 +101,13 @@ def test_cli_simplify_and_compare(tmp_path):
     r = subprocess.run([exe, "simplify", BUNNY, str(tmp_path / "x.ply")], capture_output=True,
                        text=True)
     assert r.returncode == 2 and "target" in r.stderr
+    r = subprocess.run([exe, "simplify", BUNNY, str(tmp_path / "x.ply"), "--ratio", "0.1",
+                        "--cost", "fast"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--cost" in r.stderr and "fast" in r.stderr
+    r = subprocess.run([exe, "simplify", BUNNY, str(tmp_path / "q.ply"), "--ratio", "0.1",
+                        "--cost", "quadric"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert abs(mp.load(str(tmp_path / "q.ply")).n_faces() - 6945) <= 70
 
 
 @needs_bunny
