@@ -720,9 +720,12 @@ class Engine {
           std::sort(nbr.begin(), nbr.end());
           nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
         }
+        if (nbr.empty()) continue;
+        // (a's part of the volume cost, once for all its edges)
+        const Quadric sa = L_.volume_cost ? star_volume(a) : Quadric{};
         Cand c;
         for (uint32_t x : nbr)
-          if (evaluate(a, x, c))
+          if (evaluate(a, x, c, L_.volume_cost ? &sa : nullptr))
             out_b.push_back(
                 BItem{round_up(c.error), c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
       }
@@ -1025,7 +1028,8 @@ class Engine {
   }
 
   /// The best allowed collapse of edge (a, b); false if none is allowed.
-  bool evaluate(uint32_t a, uint32_t b, Cand& best) const {
+  /// `star_a`: star_volume(a) (volume cost), if the caller has it.
+  bool evaluate(uint32_t a, uint32_t b, Cand& best, const Quadric* star_a = nullptr) const {
     if (a == b || !vert_alive_[a] || !vert_alive_[b]) return false;
     const bool la = locked_[a], lb = locked_[b];
     if (la && lb) return false;
@@ -1033,7 +1037,7 @@ class Engine {
     Quadric q = Q_[a];
     q += Q_[b];
     // what the collapse is costed and placed by
-    const Quadric c = L_.volume_cost ? volume_quadric(a, b, q) : q;
+    const Quadric c = L_.volume_cost ? volume_quadric(a, b, q, star_a) : q;
     best.cost = std::numeric_limits<double>::infinity();
     auto consider = [&](uint32_t u, uint32_t v, const Vec3& p) {
       const double e = c.eval(p);
@@ -1070,15 +1074,37 @@ class Engine {
     return true;
   }
 
+  /// The first part of volume_quadric(a, ...): the planes of a's live triangles, in list
+  /// order.
+  Quadric star_volume(uint32_t a) const {
+    double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
+    for (uint32_t t : tris_of(a)) {
+      if (!tri_alive_[t]) continue;
+      const auto& x = T_[t];
+      const Vec3 &p0 = P_[x[0]], &p1 = P_[x[1]], &p2 = P_[x[2]];
+      const Vec3 n = (p1 - p0).cross(p2 - p0);
+      const double nx = n.x(), ny = n.y(), nz = n.z(), d = -n.dot(p0);
+      xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
+      yy += ny * ny, yz += ny * nz, yw += ny * d;
+      zz += nz * nz, zw += nz * d, ww += d * d;
+    }
+    return Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
+  }
+
   /// The memoryless volume objective of collapsing edge (a, b) (Lindstrom-Turk), as a
   /// quadric in the new position: for each live triangle around a or b, (N.p - N.x0)^2 with
   /// N = (x1 - x0) x (x2 - x0), six times the volume the triangle sweeps when its corner
   /// moves to p, squared; plus kVolumeMemory of the edge's input quadric `q` in the same
   /// units (its mean squared distance, q / q.w, times the sum of |N|^2): the pull towards
   /// the input surface that keeps a long run of collapses from drifting.
-  Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric& q) const {
+  /// `star_a`: star_volume(a), if the caller has it (the same sums: the result is the same
+  /// bit for bit).
+  Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric& q,
+                         const Quadric* star_a = nullptr) const {
+    Quadric c = star_a ? *star_a : star_volume(a);
     // (summed in locals: the compiler keeps them in registers)
-    double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
+    double xx = c.a[0], xy = c.a[1], xz = c.a[2], xw = c.a[3], yy = c.a[4], yz = c.a[5],
+           yw = c.a[6], zz = c.a[7], zw = c.a[8], ww = c.a[9];
     auto add = [&](uint32_t t) {
       const auto& x = T_[t];
       const Vec3 &p0 = P_[x[0]], &p1 = P_[x[1]], &p2 = P_[x[2]];
@@ -1088,11 +1114,9 @@ class Engine {
       yy += ny * ny, yz += ny * nz, yw += ny * d;
       zz += nz * nz, zw += nz * d, ww += d * d;
     };
-    for (uint32_t t : tris_of(a))
-      if (tri_alive_[t]) add(t);
     for (uint32_t t : tris_of(b))
       if (tri_alive_[t] && !has(t, a)) add(t);
-    Quadric c{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
+    c = Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
     if (q.w > 0) {
       const double share = boundary_[a] || boundary_[b] ? kVolumeMemoryBoundary : kVolumeMemory;
       const double k = share * (c.a[0] + c.a[4] + c.a[7]) / q.w;
