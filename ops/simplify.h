@@ -31,9 +31,8 @@ struct SimplifyOptions {
   uint64_t n_faces = 0;         ///< target number of faces
   uint64_t n_vertices = 0;      ///< target number of vertices (the paper's parameter)
   double ratio = 0;             ///< target faces as a fraction of the input's, in (0, 1]
-  double max_error = 0;         ///< do no collapse whose error (a distance, see result)
-                                ///< exceeds this (the quadric cost stops at the first such
-                                ///< one; the volume cost skips them and goes on); 0 = no limit
+  double max_error = 0;         ///< stop before a collapse whose error (a distance, see result)
+                                ///< exceeds this; 0 = no limit
   double aspect_ratio = 0;      ///< reject collapses creating a triangle of aspect ratio above
                                 ///< this (1 = equilateral) that is worse than before
   double edge_length = 0;       ///< reject collapses creating an edge longer than this

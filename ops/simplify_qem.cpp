@@ -795,13 +795,7 @@ class Engine {
       bool stop_after = false;
       order.resize(
           std::min<size_t>(order.size(), std::max<uint64_t>(1, (faces_ - stop_faces) / 2)));
-      if (L_.max_error > 0 && L_.volume_cost) {
-        // the error of a collapse does not grow with its volume cost: those over the limit
-        // are left out, the rest go on
-        order.erase(std::remove_if(order.begin(), order.end(),
-                                   [&](const BItem& it) { return it.error > L_.max_error; }),
-                    order.end());
-      } else if (L_.max_error > 0)
+      if (L_.max_error > 0)
         for (size_t i = 0; i < order.size(); ++i)
           if (order[i].error > L_.max_error) {
             order.resize(i);
@@ -1010,10 +1004,7 @@ class Engine {
         heap_.push(Item{c.cost, c.u, c.v, stamp_[c.u], stamp_[c.v]});
         continue;
       }
-      if (L_.max_error > 0 && c.error > L_.max_error) {
-        if (L_.volume_cost) continue;  // (see run_batched)
-        break;
-      }
+      if (L_.max_error > 0 && c.error > L_.max_error) break;
       if (!collapse_ok(c.u, c.v, c.p)) continue;
       do_collapse(c.u, c.v, c.p);
       note_collapse(out, c);
@@ -1036,11 +1027,22 @@ class Engine {
     const bool ba = boundary_[a], bb = boundary_[b];
     Quadric q = Q_[a];
     q += Q_[b];
-    // what the collapse is costed and placed by
-    const Quadric c = L_.volume_cost ? volume_quadric(a, b, q, star_a) : q;
+    // what the collapse is placed by: the volume quadric plus k times the input quadric (or
+    // the input quadric); costed by the same, each part rounded up to 0 (a part's rounding
+    // must not make a collapse cheaper than one that changes nothing)
+    double k = 0;
+    Quadric c = q, vq;
+    if (L_.volume_cost) {
+      vq = volume_quadric(a, b, star_a);
+      k = q.w > 0 ? (boundary_[a] || boundary_[b] ? kVolumeMemoryBoundary : kVolumeMemory) *
+                        (vq.a[0] + vq.a[4] + vq.a[7]) / q.w
+                  : 0.0;
+      for (int i = 0; i < 10; ++i) c.a[i] = vq.a[i] + k * q.a[i];
+    }
     best.cost = std::numeric_limits<double>::infinity();
     auto consider = [&](uint32_t u, uint32_t v, const Vec3& p) {
-      const double e = c.eval(p);
+      const double e =
+          L_.volume_cost ? std::max(0.0, vq.eval(p)) + k * std::max(0.0, q.eval(p)) : q.eval(p);
       if (e < best.cost) {
         best.cost = e;
         best.u = u;
@@ -1068,7 +1070,6 @@ class Engine {
       }
     }
     if (!std::isfinite(best.cost)) return false;
-    best.cost = std::max(0.0, best.cost);
     const double d2 = L_.volume_cost ? q.eval(best.p) : best.cost;
     best.error = q.w > 0 ? std::sqrt(std::max(0.0, d2) / q.w) : 0.0;
     return true;
@@ -1094,13 +1095,12 @@ class Engine {
   /// The memoryless volume objective of collapsing edge (a, b) (Lindstrom-Turk), as a
   /// quadric in the new position: for each live triangle around a or b, (N.p - N.x0)^2 with
   /// N = (x1 - x0) x (x2 - x0), six times the volume the triangle sweeps when its corner
-  /// moves to p, squared; plus kVolumeMemory of the edge's input quadric `q` in the same
-  /// units (its mean squared distance, q / q.w, times the sum of |N|^2): the pull towards
-  /// the input surface that keeps a long run of collapses from drifting.
+  /// moves to p, squared. (evaluate() adds kVolumeMemory of the edge's input quadric in the
+  /// same units, its mean squared distance times the sum of |N|^2: the pull towards the
+  /// input surface that keeps a long run of collapses from drifting.)
   /// `star_a`: star_volume(a), if the caller has it (the same sums: the result is the same
   /// bit for bit).
-  Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric& q,
-                         const Quadric* star_a = nullptr) const {
+  Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric* star_a = nullptr) const {
     Quadric c = star_a ? *star_a : star_volume(a);
     // (summed in locals: the compiler keeps them in registers)
     double xx = c.a[0], xy = c.a[1], xz = c.a[2], xw = c.a[3], yy = c.a[4], yz = c.a[5],
@@ -1116,14 +1116,7 @@ class Engine {
     };
     for (uint32_t t : tris_of(b))
       if (tri_alive_[t] && !has(t, a)) add(t);
-    c = Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
-    if (q.w > 0) {
-      const double share = boundary_[a] || boundary_[b] ? kVolumeMemoryBoundary : kVolumeMemory;
-      const double k = share * (c.a[0] + c.a[4] + c.a[7]) / q.w;
-      for (int i = 0; i < 10; ++i) c.a[i] += k * q.a[i];
-    }
-    c.w = q.w;
-    return c;
+    return Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
   }
 
   static double aspect(const Vec3& a, const Vec3& b, const Vec3& c) {

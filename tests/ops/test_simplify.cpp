@@ -232,6 +232,36 @@ TEST(Simplify, GuardsAreRespected) {
   }
 }
 
+TEST(Simplify, AStoreOfManyChunksMeetsTheTargetWithEitherCost) {
+  // more chunks than the curves are recorded for (a sample of them sets the first pass's
+  // budget), the rest merged into one chunk for the last pass: the target within 1%
+  SynthOptions so;
+  so.faces = 200000;
+  so.seed = 9;
+  const std::string ply = tmp("many.ply");
+  {
+    PlyWriter w(ply);
+    synthesize_scan(w, so);
+  }
+  for (SimplifyCost cost : {SimplifyCost::kVolume, SimplifyCost::kQuadric})
+    for (double ratio : {0.3, 0.01}) {  // (0.3: three times the goal does not fit as one chunk,
+                                        // so the first pass aims at the goal itself)
+      const std::string store = import_store(ply, "many.mps", 2000);
+      ChunkedMesh cm = ChunkedMesh::open(store, 48 << 20);  // (not all of it as one chunk)
+      ASSERT_GT(cm.n_chunks(), 64u);
+      SimplifyOptions o;
+      o.ratio = ratio;
+      o.cost = cost;
+      const SimplifyResult r = simplify(cm, nullptr, o);
+      EXPECT_NEAR(double(cm.n_faces()), ratio * r.faces_before, 0.01 * ratio * r.faces_before)
+          << (cost == SimplifyCost::kVolume ? "volume" : "quadric") << " " << ratio;
+      EXPECT_GE(r.passes.size(), 2u);
+      cm.for_each_chunk([](const Chunk& c) { ASSERT_TRUE(c.mesh.check_topology().ok()); });
+      fs::remove_all(store);
+    }
+  fs::remove(ply);
+}
+
 TEST(Simplify, ClosedStaysClosedInMemoryAndInChunks) {
   SynthOptions so;
   so.faces = 40000;
