@@ -862,7 +862,10 @@ class Engine {
     if (touched_[it.u] == pass || touched_[it.v] == pass) return 0;
     if (!vert_alive_[it.u] || !vert_alive_[it.v]) return 0;
     Cand c;
-    if (!evaluate(it.u, it.v, c) || !collapse_ok(c.u, c.v, c.p, epoch)) return 0;
+    if (!evaluate(it.u, it.v, c)) return 0;
+    // (a volume cost changes when a neighbour collapses: the error may have grown)
+    if (L_.max_error > 0 && c.error > L_.max_error) return 0;
+    if (!collapse_ok(c.u, c.v, c.p, epoch)) return 0;
     touched_[c.u] = touched_[c.v] = pass;
     return collapse_batched(c.u, c.v, c.p);
   }
