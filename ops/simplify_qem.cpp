@@ -1078,6 +1078,18 @@ class Engine {
     return true;
   }
 
+  /// The unnormalized plane of a triangle: N = (p1 - p0) x (p2 - p0), d = -N.p0. (In scalars:
+  /// Eigen's packed dot product of a vector just built stalls on the store forwarding.)
+  static void plane_of(const Vec3& p0, const Vec3& p1, const Vec3& p2, double& nx, double& ny,
+                       double& nz, double& d) {
+    const double ax = p1.x() - p0.x(), ay = p1.y() - p0.y(), az = p1.z() - p0.z();
+    const double bx = p2.x() - p0.x(), by = p2.y() - p0.y(), bz = p2.z() - p0.z();
+    nx = ay * bz - az * by;
+    ny = az * bx - ax * bz;
+    nz = ax * by - ay * bx;
+    d = -(nx * p0.x() + ny * p0.y() + nz * p0.z());
+  }
+
   /// The first part of volume_quadric(a, ...): the planes of a's live triangles, in list
   /// order.
   Quadric star_volume(uint32_t a) const {
@@ -1085,9 +1097,8 @@ class Engine {
     for (uint32_t t : tris_of(a)) {
       if (!tri_alive_[t]) continue;
       const auto& x = T_[t];
-      const Vec3 &p0 = P_[x[0]], &p1 = P_[x[1]], &p2 = P_[x[2]];
-      const Vec3 n = (p1 - p0).cross(p2 - p0);
-      const double nx = n.x(), ny = n.y(), nz = n.z(), d = -n.dot(p0);
+      double nx, ny, nz, d;
+      plane_of(P_[x[0]], P_[x[1]], P_[x[2]], nx, ny, nz, d);
       xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
       yy += ny * ny, yz += ny * nz, yw += ny * d;
       zz += nz * nz, zw += nz * d, ww += d * d;
@@ -1110,9 +1121,8 @@ class Engine {
            yw = c.a[6], zz = c.a[7], zw = c.a[8], ww = c.a[9];
     auto add = [&](uint32_t t) {
       const auto& x = T_[t];
-      const Vec3 &p0 = P_[x[0]], &p1 = P_[x[1]], &p2 = P_[x[2]];
-      const Vec3 n = (p1 - p0).cross(p2 - p0);
-      const double nx = n.x(), ny = n.y(), nz = n.z(), d = -n.dot(p0);
+      double nx, ny, nz, d;
+      plane_of(P_[x[0]], P_[x[1]], P_[x[2]], nx, ny, nz, d);
       xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
       yy += ny * ny, yz += ny * nz, yw += ny * d;
       zz += nz * nz, zw += nz * d, ww += d * d;
