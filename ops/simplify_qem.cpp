@@ -102,6 +102,35 @@ struct Quadric {
   static constexpr double kSingular = 1e-12;
 };
 
+/// A running sum of triangles' volume terms (see Engine::volume_quadric): the unnormalized
+/// plane N = (p1 - p0) x (p2 - p0), d = -N.p0 of each, as a quadric. In scalars, kept in
+/// registers (Eigen's packed dot product of a vector just built stalls on store forwarding).
+struct VolumeSum {
+  double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
+  VolumeSum() = default;
+  explicit VolumeSum(const Quadric& q)
+      : xx(q.a[0]),
+        xy(q.a[1]),
+        xz(q.a[2]),
+        xw(q.a[3]),
+        yy(q.a[4]),
+        yz(q.a[5]),
+        yw(q.a[6]),
+        zz(q.a[7]),
+        zw(q.a[8]),
+        ww(q.a[9]) {}
+  void add(const Vec3& p0, const Vec3& p1, const Vec3& p2) {
+    const double ax = p1.x() - p0.x(), ay = p1.y() - p0.y(), az = p1.z() - p0.z();
+    const double bx = p2.x() - p0.x(), by = p2.y() - p0.y(), bz = p2.z() - p0.z();
+    const double nx = ay * bz - az * by, ny = az * bx - ax * bz, nz = ax * by - ay * bx;
+    const double d = -(nx * p0.x() + ny * p0.y() + nz * p0.z());
+    xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
+    yy += ny * ny, yz += ny * nz, yw += ny * d;
+    zz += nz * nz, zw += nz * d, ww += d * d;
+  }
+  Quadric quadric() const { return Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0}; }
+};
+
 /// A cone of normals: every normal within `angle` of `axis`.
 struct Cone {
   Vec3 axis{0, 0, 1};
@@ -1078,32 +1107,12 @@ class Engine {
     return true;
   }
 
-  /// The unnormalized plane of a triangle: N = (p1 - p0) x (p2 - p0), d = -N.p0. (In scalars:
-  /// Eigen's packed dot product of a vector just built stalls on the store forwarding.)
-  static void plane_of(const Vec3& p0, const Vec3& p1, const Vec3& p2, double& nx, double& ny,
-                       double& nz, double& d) {
-    const double ax = p1.x() - p0.x(), ay = p1.y() - p0.y(), az = p1.z() - p0.z();
-    const double bx = p2.x() - p0.x(), by = p2.y() - p0.y(), bz = p2.z() - p0.z();
-    nx = ay * bz - az * by;
-    ny = az * bx - ax * bz;
-    nz = ax * by - ay * bx;
-    d = -(nx * p0.x() + ny * p0.y() + nz * p0.z());
-  }
-
-  /// The first part of volume_quadric(a, ...): the planes of a's live triangles, in list
-  /// order.
+  /// The volume terms of a's live triangles, summed: the first part of volume_quadric(a, ...).
   Quadric star_volume(uint32_t a) const {
-    double xx = 0, xy = 0, xz = 0, xw = 0, yy = 0, yz = 0, yw = 0, zz = 0, zw = 0, ww = 0;
-    for (uint32_t t : tris_of(a)) {
-      if (!tri_alive_[t]) continue;
-      const auto& x = T_[t];
-      double nx, ny, nz, d;
-      plane_of(P_[x[0]], P_[x[1]], P_[x[2]], nx, ny, nz, d);
-      xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
-      yy += ny * ny, yz += ny * nz, yw += ny * d;
-      zz += nz * nz, zw += nz * d, ww += d * d;
-    }
-    return Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
+    VolumeSum s;
+    for (uint32_t t : tris_of(a))
+      if (tri_alive_[t]) s.add(P_[T_[t][0]], P_[T_[t][1]], P_[T_[t][2]]);
+    return s.quadric();
   }
 
   /// The memoryless volume objective of collapsing edge (a, b) (Lindstrom-Turk), as a
@@ -1115,21 +1124,10 @@ class Engine {
   /// `star_a`: star_volume(a), if the caller has it (the same sums: the result is the same
   /// bit for bit).
   Quadric volume_quadric(uint32_t a, uint32_t b, const Quadric* star_a = nullptr) const {
-    Quadric c = star_a ? *star_a : star_volume(a);
-    // (summed in locals: the compiler keeps them in registers)
-    double xx = c.a[0], xy = c.a[1], xz = c.a[2], xw = c.a[3], yy = c.a[4], yz = c.a[5],
-           yw = c.a[6], zz = c.a[7], zw = c.a[8], ww = c.a[9];
-    auto add = [&](uint32_t t) {
-      const auto& x = T_[t];
-      double nx, ny, nz, d;
-      plane_of(P_[x[0]], P_[x[1]], P_[x[2]], nx, ny, nz, d);
-      xx += nx * nx, xy += nx * ny, xz += nx * nz, xw += nx * d;
-      yy += ny * ny, yz += ny * nz, yw += ny * d;
-      zz += nz * nz, zw += nz * d, ww += d * d;
-    };
+    VolumeSum s(star_a ? *star_a : star_volume(a));
     for (uint32_t t : tris_of(b))
-      if (tri_alive_[t] && !has(t, a)) add(t);
-    return Quadric{{xx, xy, xz, xw, yy, yz, yw, zz, zw, ww}, 0.0};
+      if (tri_alive_[t] && !has(t, a)) s.add(P_[T_[t][0]], P_[T_[t][1]], P_[T_[t][2]]);
+    return s.quadric();
   }
 
   static double aspect(const Vec3& a, const Vec3& b, const Vec3& c) {
