@@ -1057,6 +1057,9 @@ class Engine {
     const bool la = locked_[a], lb = locked_[b];
     if (la && lb) return false;
     const bool ba = boundary_[a], bb = boundary_[b];
+    // (the edges no collapse is allowed on, before any work: a boundary - interior edge whose
+    // interior vertex is locked, an edge between boundary vertices that is not a boundary edge)
+    if (ba != bb ? locked_[ba ? b : a] != 0 : ba && !is_boundary_edge(a, b)) return false;
     Quadric q = Q_[a];
     q += Q_[b];
     // what the collapse is placed by: the volume quadric plus k times the input quadric (or
@@ -1072,11 +1075,13 @@ class Engine {
       for (int i = 0; i < 10; ++i) c.a[i] = vq.a[i] + k * q.a[i];
     }
     best.cost = std::numeric_limits<double>::infinity();
+    double best_q = 0;  // the input quadric at the best placement
     auto consider = [&](uint32_t u, uint32_t v, const Vec3& p) {
-      const double e =
-          L_.volume_cost ? std::max(0.0, vq.eval(p)) + k * std::max(0.0, q.eval(p)) : q.eval(p);
+      const double qe = q.eval(p);
+      const double e = L_.volume_cost ? std::max(0.0, vq.eval(p)) + k * std::max(0.0, qe) : qe;
       if (e < best.cost) {
         best.cost = e;
+        best_q = qe;
         best.u = u;
         best.v = v;
         best.p = p;
@@ -1084,14 +1089,11 @@ class Engine {
     };
     if (ba != bb) {  // boundary - interior: the interior one goes onto the boundary one
       const uint32_t keep = ba ? a : b, go = ba ? b : a;
-      if (locked_[go]) return false;
       consider(go, keep, P_[keep]);
     } else if (la || lb) {
       const uint32_t keep = la ? a : b, go = la ? b : a;
-      if (ba && !is_boundary_edge(a, b)) return false;
       consider(go, keep, P_[keep]);
     } else {
-      if (ba && !is_boundary_edge(a, b)) return false;
       Vec3 opt;
       if (c.optimum(opt)) {
         consider(a, b, opt);
@@ -1102,8 +1104,7 @@ class Engine {
       }
     }
     if (!std::isfinite(best.cost)) return false;
-    const double d2 = L_.volume_cost ? q.eval(best.p) : best.cost;
-    best.error = q.w > 0 ? std::sqrt(std::max(0.0, d2) / q.w) : 0.0;
+    best.error = q.w > 0 ? std::sqrt(std::max(0.0, best_q) / q.w) : 0.0;
     return true;
   }
 
