@@ -40,10 +40,11 @@ std::string import_store(const std::string& input, const std::string& name, uint
   return test::import_test_store(input, tmp(name), chunk_faces);
 }
 
-/// The bunny simplified in memory with `o`.
-HalfedgeMesh simplified_bunny(const SimplifyOptions& o) {
+/// The bunny simplified in memory with `o` (what simplify() did in `r`, if given).
+HalfedgeMesh simplified_bunny(const SimplifyOptions& o, SimplifyResult* r = nullptr) {
   HalfedgeMesh m = load_mesh(bunny()).mesh;
-  simplify(m, nullptr, o);
+  const SimplifyResult res = simplify(m, nullptr, o);
+  if (r) *r = res;
   return m;
 }
 
@@ -327,12 +328,11 @@ TEST(Simplify, FittingLowersTheMeanDistanceOnTheBunny) {
   co.samples = 300000;
   CompareResult e[2];
   for (unsigned fit : {0u, 2u}) {
-    HalfedgeMesh m = load_mesh(bunny()).mesh;
     SimplifyOptions o;
     o.ratio = 0.1;
     o.cost = SimplifyCost::kQuadric;
     o.fit_iterations = fit;
-    simplify(m, nullptr, o);
+    const HalfedgeMesh m = simplified_bunny(o);
     EXPECT_NEAR(double(m.n_faces()), 6945.0, 70.0);
     EXPECT_TRUE(m.check_topology().ok());
     e[fit ? 1 : 0] = compare_meshes(original, ChunkedMesh::from_mesh(m), co);
@@ -351,11 +351,11 @@ TEST(Simplify, TheVolumeCostLowersTheMeanDistanceOnTheBunny) {
   co.samples = 300000;
   CompareResult e[2];
   for (SimplifyCost cost : {SimplifyCost::kQuadric, SimplifyCost::kVolume}) {
-    HalfedgeMesh m = load_mesh(bunny()).mesh;
     SimplifyOptions o;
     o.ratio = 0.1;
     o.cost = cost;
-    const SimplifyResult r = simplify(m, nullptr, o);
+    SimplifyResult r;
+    const HalfedgeMesh m = simplified_bunny(o, &r);
     EXPECT_NEAR(double(m.n_faces()), 6945.0, 70.0);
     EXPECT_TRUE(m.check_topology().ok());
     EXPECT_GT(boundary_edges(m), 0u);  // the holes stay open
