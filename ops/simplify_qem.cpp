@@ -1066,10 +1066,10 @@ class Engine {
     // the input quadric); costed by the same, each part rounded up to 0 (a part's rounding
     // must not make a collapse cheaper than one that changes nothing)
     double k = 0;
-    Quadric c = q, vq;
+    Quadric vq, c;
     if (L_.volume_cost) {
       vq = volume_quadric(a, b, star_a);
-      k = q.w > 0 ? (boundary_[a] || boundary_[b] ? kVolumeMemoryBoundary : kVolumeMemory) *
+      k = q.w > 0 ? (ba || bb ? kVolumeMemoryBoundary : kVolumeMemory) *
                         (vq.a[0] + vq.a[4] + vq.a[7]) / q.w
                   : 0.0;
       for (int i = 0; i < 10; ++i) c.a[i] = vq.a[i] + k * q.a[i];
@@ -1095,7 +1095,7 @@ class Engine {
       consider(go, keep, P_[keep]);
     } else {
       Vec3 opt;
-      if (c.optimum(opt)) {
+      if ((L_.volume_cost ? c : q).optimum(opt)) {
         consider(a, b, opt);
       } else {
         consider(a, b, P_[b]);
