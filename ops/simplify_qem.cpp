@@ -1043,10 +1043,10 @@ class Engine {
     }
   }
 
-  /// Push the best collapse of edge (a, b), if one is allowed.
-  void push_edge(uint32_t a, uint32_t b) {
+  /// Push the best collapse of edge (a, b), if one is allowed (`star_a`: see evaluate()).
+  void push_edge(uint32_t a, uint32_t b, const Quadric* star_a = nullptr) {
     Cand best;
-    if (!evaluate(a, b, best)) return;
+    if (!evaluate(a, b, best, star_a)) return;
     heap_.push(Item{best.cost, best.u, best.v, stamp_[best.u], stamp_[best.v]});
   }
 
@@ -1309,7 +1309,9 @@ class Engine {
         if (x != v) nbr_.push_back(x);
     std::sort(nbr_.begin(), nbr_.end());
     nbr_.erase(std::unique(nbr_.begin(), nbr_.end()), nbr_.end());
-    for (uint32_t x : nbr_) push_edge(v, x);
+    // (v's part of the volume cost, once for all its edges)
+    const Quadric sv = L_.volume_cost ? star_volume(v) : Quadric{};
+    for (uint32_t x : nbr_) push_edge(v, x, L_.volume_cost ? &sv : nullptr);
   }
 
   std::vector<Vec3>& P_;
