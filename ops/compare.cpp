@@ -244,11 +244,12 @@ class Target {
 thread_local std::vector<std::pair<double, uint32_t>> Target::order_;
 
 struct Accum {
-  std::atomic<uint64_t> n{0};
+  std::atomic<uint64_t> n{0}, edge_n{0};
   double max = 0, sum = 0, sum2 = 0;
   std::mutex mu;
-  void add(uint64_t k, double mx, double s, double s2) {
+  void add(uint64_t k, uint64_t ek, double mx, double s, double s2) {
     n += k;
+    edge_n += ek;
     std::lock_guard<std::mutex> l(mu);
     max = std::max(max, mx);
     sum += s;
@@ -257,6 +258,7 @@ struct Accum {
   DistanceStats stats() const {
     DistanceStats d;
     d.samples = n;
+    d.edge_samples = edge_n;
     d.max = max;
     d.mean = n ? sum / n : 0;
     d.rms = n ? std::sqrt(sum2 / n) : 0;
@@ -264,56 +266,123 @@ struct Accum {
   }
 };
 
-double total_area(const ChunkedMesh& m, std::atomic<uint64_t>& faces) {
+/// A surface's area and the length of its edges (each face's perimeter, halved: an edge
+/// between two faces counted once).
+struct SurfaceSize {
+  double area = 0, edges = 0;
+};
+
+SurfaceSize surface_size(const ChunkedMesh& m, std::atomic<uint64_t>& faces) {
   std::mutex mu;
-  double a = 0;
+  SurfaceSize all;
   m.for_each_chunk([&](const Chunk& ch) {
-    double s = 0;
+    SurfaceSize s;
+    std::vector<Vec3> c;
     for (Face f : ch.mesh.faces()) {
-      Vec3 p0;
-      bool first = true;
-      Vec3 prev;
-      int k = 0;
-      for (Vertex v : ch.mesh.vertices(f)) {
-        const Vec3& p = ch.mesh.position(v);
-        if (first)
-          p0 = p, first = false;
-        else if (k >= 2)
-          s += 0.5 * (prev - p0).cross(p - p0).norm();
-        prev = p;
-        ++k;
-      }
+      c.clear();
+      for (Vertex v : ch.mesh.vertices(f)) c.push_back(ch.mesh.position(v));
+      for (size_t k = 1; k + 1 < c.size(); ++k)
+        s.area += 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).norm();
+      for (size_t k = 0; k < c.size(); ++k) s.edges += 0.5 * (c[(k + 1) % c.size()] - c[k]).norm();
     }
     faces += ch.mesh.n_faces();
     std::lock_guard<std::mutex> l(mu);
-    a += s;
+    all.area += s.area;
+    all.edges += s.edges;
   });
-  return a;
+  return all;
 }
 
-/// Sample `src` (vertices + `density` samples per unit area) and measure against `dst`.
+/// Where a chunk's largest distances were found, for refining: the point a + u (b - a) +
+/// v (c - a) of a triangle of the surface.
+struct Seed {
+  double d;
+  Vec3 a, b, c;
+  double u, v;
+};
+
+/// The largest distances of a chunk's samples, at most kSeeds.
+class Seeds {
+ public:
+  static constexpr size_t kSeeds = 16;
+  void offer(double d, const Vec3& a, const Vec3& b, const Vec3& c, double u, double v) {
+    if (s_.size() == kSeeds && d <= s_[low_].d) return;
+    const Seed x{d, a, b, c, u, v};
+    if (s_.size() < kSeeds)
+      s_.push_back(x);
+    else
+      s_[low_] = x;
+    low_ = 0;
+    for (size_t i = 1; i < s_.size(); ++i)
+      if (s_[i].d < s_[low_].d) low_ = i;
+  }
+  const std::vector<Seed>& all() const { return s_; }
+
+ private:
+  std::vector<Seed> s_;
+  size_t low_ = 0;
+};
+
+/// The largest distance near a seed: a pattern search over its triangle (steps along u, v
+/// and u - v, halved when none climbs), from `h` (a step in u and v) down to 1e-4 of it.
+template <class F>
+double climb(const Seed& s, double h, F&& distance) {
+  double u = s.u, v = s.v, best = s.d;
+  auto at = [&](double x, double y) {
+    x = std::clamp(x, 0.0, 1.0);
+    y = std::clamp(y, 0.0, 1.0 - x);
+    return std::make_pair(Vec3(s.a + x * (s.b - s.a) + y * (s.c - s.a)),
+                          std::array<double, 2>{x, y});
+  };
+  constexpr int kSteps = 6, kMaxQueries = 160;
+  const double dirs[kSteps][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, -1}, {-1, 1}};
+  int queries = 0;
+  for (const double h_end = 1e-4 * h; h > h_end && queries < kMaxQueries;) {
+    bool moved = false;
+    for (const auto& dv : dirs) {
+      const auto [p, uv] = at(u + h * dv[0], v + h * dv[1]);
+      const double d = distance(p);
+      ++queries;
+      if (d > best) {
+        best = d, u = uv[0], v = uv[1], moved = true;
+        break;
+      }
+    }
+    if (!moved) h *= 0.5;
+  }
+  return best;
+}
+
+/// Sample `src` (vertices + `density` samples per unit area, + `edge_density` per unit
+/// length of edge, for the maximum) and measure against `dst`; with `refine`, the largest
+/// distances found in each chunk are climbed from (for the maximum).
 /// `src_bounds`: the bounds of src's chunks (its own Target's).
 void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target& dst,
-             double density, uint64_t seed, Accum& acc, const ProgressFn& progress) {
+             double density, double edge_density, bool refine, uint64_t seed, Accum& acc,
+             const ProgressFn& progress) {
   src.for_each_chunk(
       [&](const Chunk& ch) {
         const HalfedgeMesh& m = ch.mesh;
         std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + ch.id);
         std::uniform_real_distribution<double> U(0.0, 1.0);
-        uint64_t n = 0;
+        // (the edges' own random numbers: the area samples stay those of a run without)
+        std::mt19937_64 rng_e(seed * 0xD1B54A32D192ED03ull + ch.id);
+        uint64_t n = 0, en = 0;
         double mx = 0, s = 0, s2 = 0;
         Target::Probe probe;
         const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
+        Seeds seeds;
         auto measure = [&](const Vec3& p) {
           const double d = dst.distance(p, probe, &among);
           ++n;
           mx = std::max(mx, d);
           s += d;
           s2 += d * d;
+          return d;
         };
         for (Vertex v : m.vertices())
           if (!m.is_isolated(v) && ch.owns(v)) measure(m.position(v));
-        double carry = U(rng);
+        double carry = U(rng), carry_e = U(rng_e);
         std::vector<Vec3> c;
         for (Face f : m.faces()) {
           c.clear();
@@ -325,11 +394,41 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
               carry -= 1.0;
               double r1 = U(rng), r2 = U(rng);
               if (r1 + r2 > 1) r1 = 1 - r1, r2 = 1 - r2;
-              measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
+              const double d = measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
+              if (refine) seeds.offer(d, c[0], c[k], c[k + 1], r1, r2);
+            }
+          }
+          if (edge_density > 0) {  // each face samples its side of its edges (half of them)
+            Vec3 mid(0, 0, 0);
+            for (const Vec3& x : c) mid += x;
+            mid /= double(c.size());
+            for (size_t k = 0; k < c.size(); ++k) {
+              const Vec3 &e0 = c[k], &e1 = c[(k + 1) % c.size()];
+              carry_e += 0.5 * (e1 - e0).norm() * edge_density;
+              while (carry_e >= 1.0) {
+                carry_e -= 1.0;
+                const double t = U(rng_e);
+                const double d = dst.distance(e0 + t * (e1 - e0), probe, &among);
+                mx = std::max(mx, d);
+                ++en;
+                // (climbed from over the part of the face between the edge and its centre)
+                if (refine) seeds.offer(d, e0, e1, mid, t, 0.0);
+              }
             }
           }
         }
-        acc.add(n, mx, s, s2);
+        // the step a climb starts with: about the samples' spacing, in the seed's triangle
+        const double spacing = density > 0 ? 1.0 / std::sqrt(density) : 0.0;
+        for (const Seed& sd : seeds.all()) {
+          const double len = std::min((sd.b - sd.a).norm(), (sd.c - sd.a).norm());
+          const double h = len > 0 ? std::min(0.5, spacing / len) : 0.0;
+          if (h > 0)
+            mx = std::max(mx, climb(sd, h, [&](const Vec3& p) {
+                            ++en;
+                            return dst.distance(p, probe, &among);
+                          }));
+        }
+        acc.add(n, en, mx, s, s2);
       },
       progress);
 }
@@ -340,7 +439,8 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
                              const CompareOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
   std::atomic<uint64_t> fa{0}, fb{0};
-  const double area_a = total_area(a, fa), area_b = total_area(b, fb);
+  const SurfaceSize size_a = surface_size(a, fa), size_b = surface_size(b, fb);
+  const double area_a = size_a.area, area_b = size_b.area;
   if (fa == 0 || fb == 0) throw InvalidArgument("compare: both meshes need faces");
   RTCDevice dev = rtcNewDevice("threads=1");  // TBB runs the queries in parallel
   if (!dev) throw InvalidArgument("compare: Embree could not start");
@@ -367,11 +467,19 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     p1 = [&](double f) { return opt.progress(0.5 * f); };
     p2 = [&](double f) { return opt.progress(0.5 + 0.5 * f); };
   }
-  one_way(a, ta.bounds(), tb, area_a > 0 ? double(n_samples) / area_a : 0.0, opt.seed, ab, p1);
-  one_way(b, tb.bounds(), ta, area_b > 0 ? double(n_samples) / area_b : 0.0, opt.seed + 1, ba, p2);
+  // edge samples at the area samples' spacing, at most n_samples a side
+  auto edge_density = [&](const SurfaceSize& z) {
+    if (!opt.sample_edges || !(z.area > 0) || !(z.edges > 0)) return 0.0;
+    return std::min(std::sqrt(double(n_samples) / z.area), double(n_samples) / z.edges);
+  };
+  one_way(a, ta.bounds(), tb, area_a > 0 ? double(n_samples) / area_a : 0.0, edge_density(size_a),
+          opt.refine_max, opt.seed, ab, p1);
+  one_way(b, tb.bounds(), ta, area_b > 0 ? double(n_samples) / area_b : 0.0, edge_density(size_b),
+          opt.refine_max, opt.seed + 1, ba, p2);
   r.a_to_b = ab.stats();
   r.b_to_a = ba.stats();
   r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
+  r.symmetric.edge_samples = r.a_to_b.edge_samples + r.b_to_a.edge_samples;
   r.symmetric.max = std::max(r.a_to_b.max, r.b_to_a.max);
   const double n = double(r.symmetric.samples);
   r.symmetric.mean = n ? (ab.sum + ba.sum) / n : 0;
@@ -385,9 +493,10 @@ std::string to_text(const CompareResult& r) {
   o.precision(6);
   auto row = [&](const char* name, const DistanceStats& d) {
     const double D = r.diagonal > 0 ? r.diagonal : 1;
-    o << name << ": " << d.samples << " samples  max " << d.max << " (" << 100 * d.max / D
-      << "%)  mean " << d.mean << " (" << 100 * d.mean / D << "%)  rms " << d.rms << " ("
-      << 100 * d.rms / D << "%)\n";
+    o << name << ": " << d.samples << " samples";
+    if (d.edge_samples) o << " (+" << d.edge_samples << " on edges)";
+    o << "  max " << d.max << " (" << 100 * d.max / D << "%)  mean " << d.mean << " ("
+      << 100 * d.mean / D << "%)  rms " << d.rms << " (" << 100 * d.rms / D << "%)\n";
   };
   o << "bounding box diagonal " << r.diagonal << " (percentages are of it)\n";
   row("A -> B", r.a_to_b);

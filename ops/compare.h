@@ -17,6 +17,17 @@ struct CompareOptions {
   /// Area-uniform samples taken on each surface (every vertex is a sample too);
   /// 0 = 10 per face of the larger mesh, at most 20 million.
   uint64_t samples = 0;
+  /// Also sample every edge, as Metro does, at the spacing of the area samples (at most as
+  /// many samples as `samples` a surface), for the maximum only: the largest distance of a
+  /// simplified surface often lies along or next to an edge (a crease, a chord under a curved
+  /// input), which area samples approach slowly (one bunny simplified to 10%: 0.207% of the
+  /// diagonal with 0.7M area samples, 0.231% with 10M; 0.2413% with the edges and the climbs
+  /// below, at 0.1M as at 10M).
+  bool sample_edges = true;
+  /// Climb from the largest distances found in each chunk (a local search over their faces),
+  /// for the maximum only: a peak of the distance is a point, which samples approach by their
+  /// spacing, and the climb converges on it.
+  bool refine_max = true;
   /// Seed of the sampling (the same seed gives the same samples).
   uint64_t seed = 1;
   /// Bytes for the distance-query structures (BVHs) of the other surface's chunks, kept
@@ -29,14 +40,17 @@ struct CompareOptions {
 
 /// Distances from the samples of one surface to the other.
 struct DistanceStats {
-  uint64_t samples = 0;
+  uint64_t samples = 0;  ///< vertices and area samples: the mean and RMS are over these
+  /// on the edges, and the climbs' queries (CompareOptions::sample_edges, refine_max): in
+  /// the max only
+  uint64_t edge_samples = 0;
   double max = 0, mean = 0, rms = 0;
 };
 
 /// What compare_meshes() measured.
 struct CompareResult {
   DistanceStats a_to_b, b_to_a;
-  DistanceStats symmetric;  ///< max of both maxima, mean and RMS over all samples
+  DistanceStats symmetric;  ///< max of both maxima, mean and RMS over both sides' samples
   double diagonal = 0;      ///< of the bounding box of both meshes (the relative unit)
   double seconds = 0;
 };

@@ -38,6 +38,30 @@ HalfedgeMesh grid(int n, double size, double z, double noise = 0, uint64_t seed 
   return m;
 }
 
+/// A unit sphere of `rings` x 2 `rings` quads (two triangles each), its vertices on the sphere.
+HalfedgeMesh sphere(int rings) {
+  HalfedgeMesh m;
+  const int seg = 2 * rings;
+  std::vector<Vertex> v;
+  const Vertex north = m.add_vertex(Vec3(0, 0, 1)), south = m.add_vertex(Vec3(0, 0, -1));
+  for (int i = 1; i < rings; ++i)
+    for (int j = 0; j < seg; ++j) {
+      const double th = M_PI * i / rings, ph = 2 * M_PI * j / seg;
+      v.push_back(m.add_vertex(
+          Vec3(std::sin(th) * std::cos(ph), std::sin(th) * std::sin(ph), std::cos(th))));
+    }
+  auto at = [&](int i, int j) { return v[(i - 1) * seg + (j % seg)]; };
+  for (int j = 0; j < seg; ++j) {
+    m.add_triangle(north, at(1, j), at(1, j + 1));
+    m.add_triangle(south, at(rings - 1, j + 1), at(rings - 1, j));
+    for (int i = 1; i + 1 < rings; ++i) {
+      m.add_triangle(at(i, j), at(i + 1, j), at(i + 1, j + 1));
+      m.add_triangle(at(i, j), at(i + 1, j + 1), at(i, j + 1));
+    }
+  }
+  return m;
+}
+
 /// The distance from p to the nearest triangle of m, by trying every triangle.
 double brute_distance(const HalfedgeMesh& m, const Vec3& p) {
   double best = std::numeric_limits<double>::infinity();
@@ -115,6 +139,8 @@ TEST(Compare, EachDistanceIsTheNearestTriangles) {
   const HalfedgeMesh coarse = grid(9, 1.0, 0.001, 0.03, 8);
   CompareOptions co;
   co.samples = 1;
+  co.sample_edges = false;  // (and no climbs from the largest: the vertices' figures exactly)
+  co.refine_max = false;
   const CompareResult r =
       compare_meshes(ChunkedMesh::from_mesh(fine), ChunkedMesh::from_mesh(coarse), co);
   double mx = 0, sum = 0;
@@ -146,4 +172,39 @@ TEST(Compare, EachDistanceIsTheNearestTriangles) {
   for (Vertex v : lifted.vertices()) lmx = std::max(lmx, brute_distance(fine, lifted.position(v)));
   EXPECT_GE(up.a_to_b.max, lmx - 1e-12);
   EXPECT_LT(up.a_to_b.max, 0.25 + 0.1);
+}
+
+TEST(Compare, TheLargestDistanceIsFoundWhereItLiesOnAnEdge) {
+  // A thin lens of two triangles inside a unit sphere, their corners on it: the sphere is
+  // farthest from the lens at the middle of the long edge they share (a chord of 60 degrees,
+  // 1 - cos 30 = 0.134 under the sphere), where area samples thin out. With the edges sampled
+  // and the largest climbed from, the maximum is that point's distance; without, lower.
+  const HalfedgeMesh ball = sphere(96);
+  HalfedgeMesh lens;
+  const double s30 = 0.5, c30 = std::sqrt(3.0) / 2;
+  const Vertex p1 = lens.add_vertex(Vec3(-s30, 0, c30)), p2 = lens.add_vertex(Vec3(s30, 0, c30));
+  const Vertex p3 = lens.add_vertex(Vec3(0, 0.05, 1).normalized());
+  const Vertex p4 = lens.add_vertex(Vec3(0, -0.05, 1).normalized());
+  lens.add_triangle(p1, p2, p3);
+  lens.add_triangle(p2, p1, p4);
+  const double peak = brute_distance(ball, Vec3(0, 0, c30));
+  EXPECT_NEAR(peak, 1 - c30, 1e-3);  // (the sphere's facets are that close to it)
+  const ChunkedMesh a = ChunkedMesh::from_mesh(ball), b = ChunkedMesh::from_mesh(lens);
+  CompareOptions co;
+  co.samples = 2000;
+  const CompareResult full = compare_meshes(a, b, co);
+  // (inside the faceted sphere nothing on the lens is farther than from the sphere itself)
+  EXPECT_GE(full.b_to_a.max, peak - 1e-6 * peak) << to_text(full);
+  EXPECT_LE(full.b_to_a.max, 1 - c30 + 1e-12) << to_text(full);
+  EXPECT_GT(full.b_to_a.edge_samples, 0u);
+  co.sample_edges = false;
+  co.refine_max = false;
+  const CompareResult plain = compare_meshes(a, b, co);
+  EXPECT_EQ(plain.b_to_a.edge_samples, 0u);
+  EXPECT_EQ(plain.b_to_a.samples, full.b_to_a.samples);   // the same area samples,
+  EXPECT_DOUBLE_EQ(plain.b_to_a.mean, full.b_to_a.mean);  // the same mean
+  EXPECT_LT(plain.b_to_a.max, 0.99 * peak) << to_text(plain);
+  // the edges alone find it within their spacing, the climbs alone within theirs
+  co.sample_edges = true;
+  EXPECT_GT(compare_meshes(a, b, co).b_to_a.max, 0.995 * peak);
 }
