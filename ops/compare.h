@@ -20,8 +20,8 @@ struct CompareOptions {
   /// Also sample every edge, as Metro does, at the spacing of the area samples (at most as
   /// many samples as `samples` a surface), for the maximum only: the largest distance of a
   /// simplified surface often lies along or next to an edge (a crease, a chord under a curved
-  /// input), which area samples approach slowly (one bunny simplified to 10%: 0.207% of the
-  /// diagonal with 0.7M area samples, 0.231% with 10M; 0.2413% with the edges and the climbs
+  /// input), which area samples approach slowly (one bunny simplified to 10%: 0.215% of the
+  /// diagonal with 0.7M area samples, 0.230% with 10M; 0.2403% with the edges and the climbs
   /// below, at 0.1M as at 10M).
   bool sample_edges = true;
   /// Climb from the largest distances found in each chunk (a local search over their faces),

@@ -18,8 +18,8 @@
 //
 // The final fitting follows the distance energy of H. Hoppe, T. DeRose, T. Duchamp, J.
 // McDonald, W. Stuetzle, "Mesh Optimization", SIGGRAPH 1993 (sample points projected onto
-// the faces, vertex positions by linear least squares), with each vertex's quadric as the
-// regularizer.
+// the faces, vertex positions by linear least squares), with each vertex's quadric and its
+// distance to the input's tangent plane at the nearest sample as regularizers.
 #include "ops/simplify_qem.h"
 
 #include "core/geometry.h"
@@ -218,6 +218,12 @@ constexpr size_t kBatchMinTriangles = 20000;
 constexpr uint64_t kGreedyTailFaces = 20000;
 /// Fitting: the weight of a vertex's own quadric against its samples' distances (1 = as much).
 constexpr double kFitQuadric = 1.0;
+/// Fitting: the weight of a vertex's distance to the input's tangent plane at its nearest
+/// sample, against its samples' distances. Bunny, volume cost, the largest distance averaged
+/// over 8-12% of the faces / 0.8-1.2%: 0.244 / 1.24% of the diagonal at 0, 0.238 / 1.14% at
+/// 0.3, 0.254 / 1.14% at 0.6 (the mean 0.0139 / 0.102%, 0.0140 / 0.105%, 0.0142 / 0.110%);
+/// 1M-face synthetic scan at 10%: max 0.050 -> 0.041% from 0 to 0.3, the same mean.
+constexpr double kFitVertex = 0.3;
 /// Spatial parts of a batched pass, above kPartMinVertices vertices: at least kParts, about one
 /// per kVerticesPerPart vertices (small enough for a part's collapses to stay in cache), at
 /// most kMaxParts (a power of two: kd halving). Their number depends on the mesh only, so the
@@ -518,20 +524,28 @@ class Engine {
   void build_quadrics() {
     Q_.clear();
     Q_.resize(nv_);  // (unwritten: each vertex's quadric is written below, in parallel)
+    if (L_.fit_iterations > 0) n0_.resize(nv_);  // (and its normal)
     // each vertex sums the planes of its triangles (in parallel, in list order)
     tbb::parallel_for(tbb::blocked_range<uint32_t>(0, uint32_t(nv_), 4096),
                       [&](const tbb::blocked_range<uint32_t>& r) {
                         for (uint32_t v = r.begin(); v != r.end(); ++v) {
                           Quadric q{};
+                          Vec3 ns(0, 0, 0);
                           for (uint32_t t : tris_of(v)) {
                             const auto& x = T_[t];
                             Vec3 n = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
+                            ns += n;
                             const double area2 = n.norm();
                             if (area2 <= 0) continue;
                             n /= area2;
                             q.add_plane(n, -n.dot(P_[x[0]]), 0.5 * area2);
                           }
                           Q_[v] = q;
+                          if (!n0_.empty()) {
+                            const double l = ns.norm();
+                            if (l > 0) ns /= l;
+                            n0_[v] = {float(ns.x()), float(ns.y()), float(ns.z())};
+                          }
                         }
                       });
     for (auto& [k, tk] : boundary_edges_) {
@@ -552,7 +566,10 @@ class Engine {
   /// sample, on the closest face around the vertex it was collapsed into; each free vertex
   /// moves to the least-squares position of the samples' distances along their faces' normals
   /// (the faces then straddle the surface instead of cutting under its curvature, which
-  /// lowers the mean distance). Moves that would flip a face are undone.
+  /// lowers the mean distance), regularized by its quadric and by its own distance to the
+  /// input (to the tangent plane at the nearest sample: the surface's distance from the input
+  /// is largest at its vertices, where the samples pull least). Moves that would flip a face
+  /// are undone.
   void fit(unsigned iterations) {
     for (uint32_t x = 0; x < nv_; ++x) {  // representatives (path halving)
       uint32_t r = parent_[x];
@@ -619,7 +636,8 @@ class Engine {
               moved[i] = P_[v];
               double M[6] = {0, 0, 0, 0, 0, 0};  // xx xy xz yy yz zz
               Vec3 g(0, 0, 0);
-              double ns = 0;
+              double ns = 0, near_d = std::numeric_limits<double>::infinity();
+              uint32_t near = ~0u;  // the sample nearest to v
               for (uint32_t t : tris_of(v)) {
                 const auto& c = T_[t];
                 const Vec3 n = normal(t);
@@ -635,7 +653,20 @@ class Engine {
                   M[4] += a * a * n.y() * n.z(), M[5] += a * a * n.z() * n.z();
                   g += a * r * n;
                   ns += a * a;
+                  const double dv = (orig(x) - P_[v]).squaredNorm();
+                  if (dv < near_d) near_d = dv, near = x;
                 }
+              }
+              // and the vertex itself near the input (the other direction of the distance,
+              // which the samples do not see): its distance to the input's tangent plane at
+              // the nearest of its faces' samples
+              if (near != ~0u) {
+                const Vec3 n(n0_[near][0], n0_[near][1], n0_[near][2]);
+                const double w = kFitVertex * ns, r = n.dot(orig(near) - P_[v]);
+                M[0] += w * n.x() * n.x(), M[1] += w * n.x() * n.y();
+                M[2] += w * n.x() * n.z(), M[3] += w * n.y() * n.y();
+                M[4] += w * n.y() * n.z(), M[5] += w * n.z() * n.z();
+                g += w * r * n;
               }
               const double tr = M[0] + M[3] + M[5];
               if (!(tr > 0) || !(Q_[v].w > 0)) continue;
@@ -1332,7 +1363,8 @@ class Engine {
   uint32_t parts_ = 1;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
-  HugeVector<uint32_t> parent_;         // the vertex each removed vertex went into (fitting)
+  HugeVector<std::array<float, 3>> n0_;  // the input's vertex normals (fitting)
+  HugeVector<uint32_t> parent_;          // the vertex each removed vertex went into (fitting)
   const Vec3* orig_ = nullptr;          // the input positions (fitting): the caller's or orig_copy_
   const uint32_t* orig_map_ = nullptr;  // the caller's index of each vertex in orig_ (or none)
   const Vec3& orig(uint32_t x) const { return orig_[orig_map_ ? orig_map_[x] : x]; }

@@ -337,7 +337,7 @@ TEST(Simplify, FittingLowersTheMeanDistanceOnTheBunny) {
     EXPECT_TRUE(m.check_topology().ok());
     e[fit ? 1 : 0] = compare_meshes(original, ChunkedMesh::from_mesh(m), co);
   }
-  // measured: mean 0.0192% -> 0.0157% of the diagonal, max 0.205% -> 0.215% (climbed to)
+  // measured: mean 0.0192% -> 0.0159% of the diagonal, max 0.205% -> 0.214% (climbed to)
   EXPECT_LT(e[1].symmetric.mean, 0.9 * e[0].symmetric.mean) << to_text(e[1]) << to_text(e[0]);
   EXPECT_LT(e[1].symmetric.max, 1.1 * e[0].symmetric.max) << to_text(e[1]) << to_text(e[0]);
   EXPECT_LT(e[1].symmetric.max, 0.0022 * e[1].diagonal);    // (the goal 0.21%: not met)
@@ -362,10 +362,11 @@ TEST(Simplify, TheVolumeCostLowersTheMeanDistanceOnTheBunny) {
     EXPECT_GT(r.max_error, 0.0);
     e[cost == SimplifyCost::kVolume] = compare_meshes(original, ChunkedMesh::from_mesh(m), co);
   }
-  // measured: mean 0.0157% -> 0.0138% of the diagonal, max 0.215% -> 0.240% (climbed to)
+  // measured: mean 0.0159% -> 0.0138% of the diagonal, max 0.214% -> 0.217% (climbed to;
+  // 0.240% without the fitting's pull of each vertex towards the input's tangent plane)
   EXPECT_LT(e[1].symmetric.mean, 0.92 * e[0].symmetric.mean) << to_text(e[1]) << to_text(e[0]);
   EXPECT_LT(e[1].symmetric.mean, 0.00014 * e[1].diagonal);  // the goal: 0.014%
-  EXPECT_LT(e[1].symmetric.max, 0.0025 * e[1].diagonal);    // (the goal 0.21%: not met)
+  EXPECT_LT(e[1].symmetric.max, 0.0023 * e[1].diagonal);    // (the goal 0.21%: not met)
 }
 
 TEST(Simplify, TheVolumeCostKeepsAnOpenBorderAndAClosedSurface) {
