@@ -22,6 +22,7 @@
 #include "ooc/chunk_cache.h"
 #include "ooc/export.h"
 #include "ooc/importer.h"
+#include "ops/compare.h"
 #include "ops/components.h"
 #include "ops/delete_elements.h"
 #include "ops/mesh_info.h"
@@ -1011,6 +1012,64 @@ py::dict simplify_result(const SimplifyResult& r) {
   return d;
 }
 
+py::dict distance_stats(const DistanceStats& d) {
+  py::dict x;
+  x["samples"] = d.samples;
+  x["edge_samples"] = d.edge_samples;
+  x["max"] = d.max;
+  x["mean"] = d.mean;
+  x["rms"] = d.rms;
+  return x;
+}
+
+void bind_compare(py::module_& m) {
+  m.def(
+      "compare",
+      [](py::object a, py::object b, uint64_t samples, uint64_t seed, bool sample_edges,
+         bool refine_max, const std::string& memory) {
+        CompareOptions o;
+        o.samples = samples;
+        o.seed = seed;
+        o.sample_edges = sample_edges;
+        o.refine_max = refine_max;
+        o.memory_budget = memory.empty() ? 0 : parse_memory_size(memory);
+        PyProgress progress("compare", is_chunked(a) || is_chunked(b));
+        o.progress = progress.fn();
+        // a Mesh is viewed as a store of one chunk (a copy: the caller's mesh is untouched)
+        auto view = [](py::object x) {
+          if (is_chunked(x)) return x.cast<PyChunked&>().mesh;
+          if (!py::isinstance<HalfedgeMesh>(x))
+            throw py::type_error("compare: a and b must be Mesh or ChunkedMesh, not " +
+                                 std::string(py::str(py::type::of(x).attr("__name__"))));
+          return std::make_shared<ChunkedMesh>(ChunkedMesh::from_mesh(x.cast<HalfedgeMesh&>()));
+        };
+        const std::shared_ptr<ChunkedMesh> ca = view(a), cb = view(b);
+        CompareResult r;
+        {
+          py::gil_scoped_release release;
+          r = compare_meshes(*ca, *cb, o);
+        }
+        py::dict d;
+        d["a_to_b"] = distance_stats(r.a_to_b);
+        d["b_to_a"] = distance_stats(r.b_to_a);
+        d["symmetric"] = distance_stats(r.symmetric);
+        d["diagonal"] = r.diagonal;
+        d["seconds"] = r.seconds;
+        d["text"] = to_text(r);
+        return d;
+      },
+      py::arg("a"), py::arg("b"), py::arg("samples") = 0, py::arg("seed") = 1,
+      py::arg("sample_edges") = true, py::arg("refine_max") = true, py::arg("memory") = "",
+      "compare(a, b, samples=0, seed=1, sample_edges=True, refine_max=True, memory='')\n"
+      "Metro-style surface distance between two meshes (Mesh or ChunkedMesh, any mix), as\n"
+      "`meshpipe compare`: `samples` area samples a surface (0 = 10 a face of the larger, at\n"
+      "most 20 million) plus every vertex; sample_edges adds samples along the edges and\n"
+      "refine_max a climb from the largest distances to their peaks (both for the max only).\n"
+      "memory: bytes for the other surface's query structures ('1G'; '' = 1 GiB).\n"
+      "Returns {'a_to_b', 'b_to_a', 'symmetric': {samples, edge_samples, max, mean, rms},\n"
+      "'diagonal': of both bounding boxes (the relative unit), 'seconds', 'text': the report}.");
+}
+
 void bind_simplification(py::module_& m) {
   struct MeshSimplification {};
   py::class_<MeshSimplification> c(
@@ -1145,6 +1204,7 @@ void bind_chunked(py::module_& m, MeshClass& mesh) {
   bind_selection(m);
   bind_chunked_class(m);
   bind_simplification(m);
+  bind_compare(m);
   add_selection_api(mesh);
   mesh.def(
       "commit", [](HalfedgeMesh&) {},

@@ -146,3 +146,36 @@ def test_fit_iterations_moves_only_free_vertices():
         assert rim <= pts
         results[fit] = np.array(sorted(pts))
     assert results[0].shape != results[2].shape or not np.array_equal(results[0], results[2])
+
+
+@needs_bunny
+def test_compare_in_python_on_meshes_and_stores(tmp_path):
+    # simplify, then measure in the same script: the figures `meshpipe compare` prints, on a
+    # Mesh or a store alike
+    original = mp.load(BUNNY)
+    mesh = mp.load(BUNNY)
+    mp.MeshSimplification.simplify(mesh, ratio=0.1)
+    r = mp.compare(original, mesh, samples=200000)
+    d = r["diagonal"]
+    assert 0 < r["symmetric"]["max"] / d < 0.003  # about 0.22% of the diagonal
+    assert 0 < r["symmetric"]["mean"] / d < 0.00015
+    assert r["symmetric"]["max"] == max(r["a_to_b"]["max"], r["b_to_a"]["max"])
+    assert r["a_to_b"]["samples"] >= 200000 and r["a_to_b"]["edge_samples"] > 0
+    assert "Hausdorff" in r["text"]
+    # the simplified mesh as a store of many chunks: the samples on the original are the same,
+    # so is every distance from them
+    out = str(tmp_path / "s.ply")
+    mp.save(mesh, out)
+    store = str(tmp_path / "s.mps")
+    mp.import_mesh(out, store, chunk_faces=500)
+    chunked = mp.open(store)
+    assert chunked.n_chunks() > 4
+    rs = mp.compare(original, chunked, samples=200000)
+    assert rs["a_to_b"]["samples"] == r["a_to_b"]["samples"]
+    assert abs(rs["a_to_b"]["max"] - r["a_to_b"]["max"]) <= 1e-6 * d  # (the PLY's floats)
+    assert abs(rs["a_to_b"]["mean"] - r["a_to_b"]["mean"]) <= 1e-6 * d
+    # a surface against itself: nothing apart
+    same = mp.compare(original, original, samples=10000)
+    assert same["symmetric"]["max"] < 1e-12 * d
+    with pytest.raises(TypeError, match="Mesh or ChunkedMesh"):
+        mp.compare(original, "bunny.obj")
