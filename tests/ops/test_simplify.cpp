@@ -313,7 +313,7 @@ TEST(Simplify, BunnyInChunksMeetsTheTargetNearTheInMemoryError) {
   ChunkedMesh inmem = ChunkedMesh::from_mesh(mem);
   CompareResult em = compare_meshes(original, inmem, co);
   CompareResult ec = compare_meshes(original, cm, co);
-  // measured: max 0.293% vs 0.215%, mean 0.0232% vs 0.0138% (chunks of 600 faces, a 1.5 MiB
+  // measured: max 0.320% vs 0.217%, mean 0.0229% vs 0.0139% (chunks of 600 faces, a 1.5 MiB
   // cache: seven passes, each fitted to the pass before)
   EXPECT_LT(ec.symmetric.max, 2.0 * em.symmetric.max) << to_text(ec) << to_text(em);
   EXPECT_LT(ec.symmetric.mean, 1.8 * em.symmetric.mean) << to_text(ec) << to_text(em);
