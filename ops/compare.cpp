@@ -467,10 +467,11 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     p1 = [&](double f) { return opt.progress(0.5 * f); };
     p2 = [&](double f) { return opt.progress(0.5 + 0.5 * f); };
   }
-  // edge samples at the area samples' spacing, at most n_samples a side
+  // edge samples at the area samples' spacing, at most a quarter of n_samples a side (on a fine
+  // surface its vertices and the climbs find what its edges would)
   auto edge_density = [&](const SurfaceSize& z) {
     if (!opt.sample_edges || !(z.area > 0) || !(z.edges > 0)) return 0.0;
-    return std::min(std::sqrt(double(n_samples) / z.area), double(n_samples) / z.edges);
+    return std::min(std::sqrt(double(n_samples) / z.area), 0.25 * double(n_samples) / z.edges);
   };
   one_way(a, ta.bounds(), tb, area_a > 0 ? double(n_samples) / area_a : 0.0, edge_density(size_a),
           opt.refine_max, opt.seed, ab, p1);

@@ -17,8 +17,8 @@ struct CompareOptions {
   /// Area-uniform samples taken on each surface (every vertex is a sample too);
   /// 0 = 10 per face of the larger mesh, at most 20 million.
   uint64_t samples = 0;
-  /// Also sample every edge, as Metro does, at the spacing of the area samples (at most as
-  /// many samples as `samples` a surface), for the maximum only: the largest distance of a
+  /// Also sample every edge, as Metro does, at the spacing of the area samples (at most a
+  /// quarter of `samples` a surface), for the maximum only: the largest distance of a
   /// simplified surface often lies along or next to an edge (a crease, a chord under a curved
   /// input), which area samples approach slowly (one bunny simplified to 10%: 0.215% of the
   /// diagonal with 0.7M area samples, 0.230% with 10M; 0.2403% with the edges and the climbs
