@@ -301,17 +301,29 @@ struct Seed {
   double u, v;
 };
 
-/// The largest distances of a chunk's samples, at most kSeeds.
+/// The largest distances of a chunk's samples, one per triangle, at most `capacity` (spread
+/// over many triangles: the 16 largest of a whole mesh can all lie around one broad peak and
+/// miss a sharper one a few faces away).
 class Seeds {
  public:
-  static constexpr size_t kSeeds = 16;
-  void offer(double d, const Vec3& a, const Vec3& b, const Vec3& c, double u, double v) {
-    if (s_.size() == kSeeds && d <= s_[low_].d) return;
+  explicit Seeds(size_t capacity) : cap_(capacity) {}
+  /// `tri`: the triangle's key (the same triangle keeps its largest).
+  void offer(double d, uint64_t tri, const Vec3& a, const Vec3& b, const Vec3& c, double u,
+             double v) {
+    if (s_.size() == cap_ && d <= s_[low_].d) return;
+    size_t at = s_.size();
+    for (size_t i = 0; i < s_.size(); ++i)
+      if (key_[i] == tri) at = i;
+    if (at < s_.size() && d <= s_[at].d) return;
+    if (at == s_.size() && s_.size() == cap_) at = low_;
     const Seed x{d, a, b, c, u, v};
-    if (s_.size() < kSeeds)
+    if (at == s_.size()) {
       s_.push_back(x);
-    else
-      s_[low_] = x;
+      key_.push_back(tri);
+    } else {
+      s_[at] = x;
+      key_[at] = tri;
+    }
     low_ = 0;
     for (size_t i = 1; i < s_.size(); ++i)
       if (s_[i].d < s_[low_].d) low_ = i;
@@ -319,9 +331,14 @@ class Seeds {
   const std::vector<Seed>& all() const { return s_; }
 
  private:
+  size_t cap_;
   std::vector<Seed> s_;
+  std::vector<uint64_t> key_;
   size_t low_ = 0;
 };
+
+/// Seeds a surface climbs from, in all: spread over its chunks, 16 to 256 a chunk.
+constexpr size_t kSeedsPerSurface = 4096;
 
 /// The largest distance near a seed: a pattern search over its triangle (steps along u, v
 /// and u - v, halved when none climbs), from `h` (a step in u and v) down to 1e-4 of it.
@@ -371,7 +388,8 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
         double mx = 0, s = 0, s2 = 0;
         Target::Probe probe;
         const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
-        Seeds seeds;
+        Seeds seeds(
+            std::clamp<size_t>(kSeedsPerSurface / std::max<size_t>(1, src.n_chunks()), 16, 256));
         auto measure = [&](const Vec3& p) {
           const double d = dst.distance(p, probe, &among);
           ++n;
@@ -395,7 +413,7 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
               double r1 = U(rng), r2 = U(rng);
               if (r1 + r2 > 1) r1 = 1 - r1, r2 = 1 - r2;
               const double d = measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
-              if (refine) seeds.offer(d, c[0], c[k], c[k + 1], r1, r2);
+              if (refine) seeds.offer(d, uint64_t(f.idx()) << 8 | k, c[0], c[k], c[k + 1], r1, r2);
             }
           }
           if (edge_density > 0) {  // each face samples its side of its edges (half of them)
@@ -412,7 +430,8 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
                 mx = std::max(mx, d);
                 ++en;
                 // (climbed from over the part of the face between the edge and its centre)
-                if (refine) seeds.offer(d, e0, e1, mid, t, 0.0);
+                if (refine)
+                  seeds.offer(d, uint64_t(f.idx()) << 8 | (128 + (k & 127)), e0, e1, mid, t, 0.0);
               }
             }
           }
