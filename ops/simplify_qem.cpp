@@ -224,6 +224,13 @@ constexpr double kFitQuadric = 1.0;
 /// 0.3, 0.254 / 1.14% at 0.6 (the mean 0.0139 / 0.102%, 0.0140 / 0.105%, 0.0142 / 0.110%);
 /// 1M-face synthetic scan at 10%: max 0.050 -> 0.041% from 0 to 0.3, the same mean.
 constexpr double kFitVertex = 0.3;
+/// Collapses may not fold two faces at the moved vertex onto each other: the cosine of the
+/// angle between their normals must stay above this (-0.9: a turn of 154 degrees). Measured
+/// (volume cost, largest distance): the bunny at 0.8 / 0.9 / 1% 1.41 / 1.98 / 0.91% of the
+/// diagonal without, 0.97 / 0.85 / 0.72% with (such fins were the largest distances), the
+/// same at 2-12%; the 1M-face synthetic scan over 0.4-2% on average 0.188 -> 0.182%, the same
+/// at 3-10%; the mean the same.
+constexpr double kFoldCos = -0.9;
 /// Spatial parts of a batched pass, above kPartMinVertices vertices: at least kParts, about one
 /// per kVerticesPerPart vertices (small enough for a part's collapses to stay in cache), at
 /// most kMaxParts (a power of two: kd halving). Their number depends on the mesh only, so the
@@ -691,6 +698,8 @@ class Engine {
       // undo the moves around faces that would flip (or turn by 60 degrees or more), until
       // none does; then apply
       // (each round undoes at least one move for good, so this ends)
+      // (undoing the moves that fold a fan too, as collapse_ok() refuses, raised the bunny's
+      // largest distance at 0.9-12% by up to 17%: not done)
       for (bool any = true; any;) {
         tbb::parallel_for(tbb::blocked_range<size_t>(0, live.size(), 8192),
                           [&](const tbb::blocked_range<size_t>& rg) {
@@ -1162,6 +1171,25 @@ class Engine {
     return s.quadric();
   }
 
+  /// A face of a fan around a vertex that moves (collapse_ok).
+  struct FanFace {
+    uint32_t after, before;  // the corners after and before the centre
+    int side;                // the fan it was in before (a collapse joins two)
+    Vec3 n, n_old;           // unit normals after and before the move
+  };
+  /// Two faces of the fan sharing an edge at the centre turn back on each other after the move
+  /// (their normals' cosine below kFoldCos), more than any two did before.
+  static bool folds(const std::vector<FanFace>& fan) {
+    double new_min = 1, old_min = 1;
+    for (const FanFace& a : fan)
+      for (const FanFace& b : fan)
+        if (a.after == b.before) {
+          new_min = std::min(new_min, a.n.dot(b.n));
+          if (a.side == b.side) old_min = std::min(old_min, a.n_old.dot(b.n_old));
+        }
+    return new_min < kFoldCos && new_min < old_min;
+  }
+
   static double aspect(const Vec3& a, const Vec3& b, const Vec3& c) {
     const double l =
         std::max({(b - a).squaredNorm(), (c - b).squaredNorm(), (a - c).squaredNorm()});
@@ -1209,6 +1237,8 @@ class Engine {
     }
     // the triangles that stay, with u or v moved to p
     double worst_before = 0;
+    static thread_local std::vector<FanFace> fan;  // (parts run this at once)
+    fan.clear();
     for (int side = 0; side < 2; ++side) {
       const uint32_t w = side == 0 ? u : v;
       for (uint32_t t : tris_of(w)) {
@@ -1226,6 +1256,11 @@ class Engine {
         const Vec3 n_new = (q[1] - q[0]).cross(q[2] - q[0]);
         const double ln = n_new.norm();
         if (ln <= 1e-300 || n_old.dot(n_new) <= 1e-6 * n_old.norm() * ln) return false;  // flip
+        {  // the fan's edges at the moved vertex: (corner after it, corner before it)
+          const int k = x[0] == w ? 0 : x[1] == w ? 1 : 2;
+          fan.push_back({x[(k + 1) % 3], x[(k + 2) % 3], side, n_new / ln,
+                         n_old / std::max(1e-300, n_old.norm())});
+        }
         if (L_.aspect_ratio > 0) {
           const double before = aspect(P_[x[0]], P_[x[1]], P_[x[2]]);
           worst_before = std::max(worst_before, before);
@@ -1246,6 +1281,10 @@ class Engine {
         }
       }
     }
+    // no new fold: two faces of the new fan sharing an edge at the moved vertex may not turn
+    // back on each other (normals' cosine below kFoldCos), unless two faces of the fans
+    // before did as much (a fin of the input is not the collapse's doing)
+    if (folds(fan)) return false;
     if (L_.hausdorff > 0 && !hausdorff_ok(u, v, p)) return false;
     return true;
   }

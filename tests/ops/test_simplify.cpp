@@ -124,7 +124,37 @@ std::vector<uint8_t> random_locks(const HalfedgeMesh& m, uint32_t seed, uint32_t
   return movable;
 }
 
+/// Interior edges whose two faces turn back on each other: the cosine of their normals below
+/// `cos_limit` (triangles).
+size_t folds(const HalfedgeMesh& m, double cos_limit) {
+  auto normal = [&](Face f) {
+    std::vector<Vec3> c;
+    for (Vertex v : m.vertices(f)) c.push_back(m.position(v));
+    return Vec3((c[1] - c[0]).cross(c[2] - c[0]).normalized());
+  };
+  size_t n = 0;
+  for (Edge e : m.edges())
+    if (!m.is_boundary(e) && normal(m.face(e, 0)).dot(normal(m.face(e, 1))) < cos_limit) ++n;
+  return n;
+}
+
 }  // namespace
+
+TEST(Simplify, NoCollapseFoldsTheSurface) {
+  // the bunny has no two faces turned back on each other by more than 154 degrees (cosine
+  // -0.9); collapses make none (without the check some, and such fins were the largest
+  // distances at about 1%: 1.98% of the diagonal at 0.9%, 0.85% with it)
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  ASSERT_EQ(folds(load_mesh(bunny()).mesh, -0.9), 0u);
+  for (double ratio : {0.1, 0.02, 0.009}) {
+    SimplifyOptions o;
+    o.ratio = ratio;
+    o.fit_iterations = 0;  // (the fitting moves vertices after the collapses: not checked)
+    const HalfedgeMesh m = simplified_bunny(o);
+    EXPECT_TRUE(m.check_topology().ok());
+    EXPECT_EQ(folds(m, -0.9), 0u) << ratio;
+  }
+}
 
 TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
   HalfedgeMesh m = grid(30);
