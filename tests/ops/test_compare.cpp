@@ -10,6 +10,7 @@
 #include "ooc/chunked_mesh.h"
 #include "ooc/mesh_io.h"
 #include "ops/compare.h"
+#include "ops/simplify.h"
 #include "ops_test_util.h"
 #include "tools/synth.h"
 
@@ -207,4 +208,28 @@ TEST(Compare, TheLargestDistanceIsFoundWhereItLiesOnAnEdge) {
   // the edges alone find it within their spacing, the climbs alone within theirs
   co.sample_edges = true;
   EXPECT_GT(compare_meshes(a, b, co).b_to_a.max, 0.995 * peak);
+}
+
+TEST(Compare, TheLargestDistanceDoesNotDependOnTheSampleCount) {
+  // the bunny simplified to 10%: its largest distance is a point next to an edge, which area
+  // samples alone found only as close as their spacing (0.215% of the diagonal with 0.7M
+  // samples, 0.230% with 10M); with the edges and the climbs from seeds spread over many
+  // faces, 0.1M samples find what the default and 0.3M do
+  if (!fs::exists(test::bunny_path())) GTEST_SKIP();
+  const ChunkedMesh original = ChunkedMesh::load(test::bunny_path());
+  HalfedgeMesh m = load_mesh(test::bunny_path()).mesh;
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  simplify(m, nullptr, o);
+  const ChunkedMesh simplified = ChunkedMesh::from_mesh(m);
+  // (0: the default, 10 a face; climbing from only the 16 largest samples missed the peak
+  // there, 0.206% against 0.217% at 0.3M)
+  std::vector<double> mx;
+  for (uint64_t n : {0u, 100000u, 300000u}) {
+    CompareOptions co;
+    co.samples = n;
+    mx.push_back(compare_meshes(original, simplified, co).symmetric.max);
+  }
+  EXPECT_NEAR(mx[0], mx[2], 1e-4 * mx[2]);
+  EXPECT_NEAR(mx[1], mx[2], 1e-4 * mx[2]);
 }
