@@ -219,10 +219,11 @@ constexpr uint64_t kGreedyTailFaces = 20000;
 /// Fitting: the weight of a vertex's own quadric against its samples' distances (1 = as much).
 constexpr double kFitQuadric = 1.0;
 /// Fitting: the weight of a vertex's distance to the input's tangent plane at its nearest
-/// sample, against its samples' distances. Bunny, volume cost, the largest distance averaged
-/// over 8-12% of the faces / 0.8-1.2%: 0.244 / 1.24% of the diagonal at 0, 0.238 / 1.14% at
-/// 0.3, 0.254 / 1.14% at 0.6 (the mean 0.0139 / 0.102%, 0.0140 / 0.105%, 0.0142 / 0.110%);
-/// 1M-face synthetic scan at 10%: max 0.050 -> 0.041% from 0 to 0.3, the same mean.
+/// sample, against its samples' distances. Bunny, volume cost, the largest distance (compare
+/// with its climbs, 0.3M samples) averaged over 8-12% of the faces / 0.8-1.2%: 0.245 / 0.99%
+/// of the diagonal at 0, 0.239 / 0.79% at 0.3 (the mean 0.0140 / 0.102%, 0.0141 / 0.105%);
+/// 0.1 and 0.6 were worse; 1M-face synthetic scan at 10%: max 0.050 -> 0.041% from 0 to 0.3,
+/// the same mean.
 constexpr double kFitVertex = 0.3;
 /// Collapses may not fold two faces at the moved vertex onto each other: the cosine of the
 /// angle between their normals must stay above this (-0.9: a turn of 154 degrees). Measured
@@ -1254,12 +1255,12 @@ class Engine {
         for (int k = 0; k < 3; ++k) q[k] = (x[k] == w) ? p : P_[x[k]];
         const Vec3 n_old = (P_[x[1]] - P_[x[0]]).cross(P_[x[2]] - P_[x[0]]);
         const Vec3 n_new = (q[1] - q[0]).cross(q[2] - q[0]);
-        const double ln = n_new.norm();
-        if (ln <= 1e-300 || n_old.dot(n_new) <= 1e-6 * n_old.norm() * ln) return false;  // flip
+        const double ln = n_new.norm(), lo = n_old.norm();
+        if (ln <= 1e-300 || n_old.dot(n_new) <= 1e-6 * lo * ln) return false;  // flip
         {  // the fan's edges at the moved vertex: (corner after it, corner before it)
+          // (lo > 0 here: the flip test passed)
           const int k = x[0] == w ? 0 : x[1] == w ? 1 : 2;
-          fan.push_back({x[(k + 1) % 3], x[(k + 2) % 3], side, n_new / ln,
-                         n_old / std::max(1e-300, n_old.norm())});
+          fan.push_back({x[(k + 1) % 3], x[(k + 2) % 3], side, n_new / ln, n_old / lo});
         }
         if (L_.aspect_ratio > 0) {
           const double before = aspect(P_[x[0]], P_[x[1]], P_[x[2]]);
