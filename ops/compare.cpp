@@ -459,7 +459,6 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
   const auto t0 = std::chrono::steady_clock::now();
   std::atomic<uint64_t> fa{0}, fb{0};
   const SurfaceSize size_a = surface_size(a, fa), size_b = surface_size(b, fb);
-  const double area_a = size_a.area, area_b = size_b.area;
   if (fa == 0 || fb == 0) throw InvalidArgument("compare: both meshes need faces");
   RTCDevice dev = rtcNewDevice("threads=1");  // TBB runs the queries in parallel
   if (!dev) throw InvalidArgument("compare: Embree could not start");
@@ -486,16 +485,18 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     p1 = [&](double f) { return opt.progress(0.5 * f); };
     p2 = [&](double f) { return opt.progress(0.5 + 0.5 * f); };
   }
-  // edge samples at the area samples' spacing, at most a quarter of n_samples a side (on a fine
-  // surface its vertices and the climbs find what its edges would)
+  // area samples per unit area; edge samples per unit length at their spacing, at most a
+  // quarter of n_samples a side (on a fine surface its vertices and the climbs find what its
+  // edges would)
+  auto density = [&](const SurfaceSize& z) { return z.area > 0 ? n_samples / z.area : 0.0; };
   auto edge_density = [&](const SurfaceSize& z) {
-    if (!opt.sample_edges || !(z.area > 0) || !(z.edges > 0)) return 0.0;
-    return std::min(std::sqrt(double(n_samples) / z.area), 0.25 * double(n_samples) / z.edges);
+    if (!opt.sample_edges || !(z.edges > 0)) return 0.0;
+    return std::min(std::sqrt(density(z)), 0.25 * n_samples / z.edges);
   };
-  one_way(a, ta.bounds(), tb, area_a > 0 ? double(n_samples) / area_a : 0.0, edge_density(size_a),
-          opt.refine_max, opt.seed, ab, p1);
-  one_way(b, tb.bounds(), ta, area_b > 0 ? double(n_samples) / area_b : 0.0, edge_density(size_b),
-          opt.refine_max, opt.seed + 1, ba, p2);
+  one_way(a, ta.bounds(), tb, density(size_a), edge_density(size_a), opt.refine_max, opt.seed, ab,
+          p1);
+  one_way(b, tb.bounds(), ta, density(size_b), edge_density(size_b), opt.refine_max, opt.seed + 1,
+          ba, p2);
   r.a_to_b = ab.stats();
   r.b_to_a = ba.stats();
   r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
