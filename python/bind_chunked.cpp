@@ -1035,20 +1035,18 @@ void bind_compare(py::module_& m) {
         o.memory_budget = memory.empty() ? 0 : parse_memory_size(memory);
         PyProgress progress("compare", is_chunked(a) || is_chunked(b));
         o.progress = progress.fn();
-        // a Mesh is viewed as a store of one chunk (a copy: the caller's mesh is untouched)
-        auto view = [](py::object x) {
-          if (is_chunked(x)) return x.cast<PyChunked&>().mesh;
-          if (!py::isinstance<HalfedgeMesh>(x))
+        for (const py::object& x : {a, b})
+          if (!is_chunked(x) && !py::isinstance<HalfedgeMesh>(x))
             throw py::type_error("compare: a and b must be Mesh or ChunkedMesh, not " +
                                  std::string(py::str(py::type::of(x).attr("__name__"))));
-          return std::make_shared<ChunkedMesh>(ChunkedMesh::from_mesh(x.cast<HalfedgeMesh&>()));
-        };
-        const std::shared_ptr<ChunkedMesh> ca = view(a), cb = view(b);
-        CompareResult r;
-        {
-          py::gil_scoped_release release;
-          r = compare_meshes(*ca, *cb, o);
-        }
+        // a Mesh is lent as a store of one chunk (no copy; lent once if it is both)
+        const CompareResult r = with_mesh(a, false, [&](ChunkedMesh& ca) {
+          if (a.is(b)) {
+            py::gil_scoped_release release;
+            return compare_meshes(ca, ca, o);
+          }
+          return with_mesh(b, true, [&](ChunkedMesh& cb) { return compare_meshes(ca, cb, o); });
+        });
         py::dict d;
         d["a_to_b"] = distance_stats(r.a_to_b);
         d["b_to_a"] = distance_stats(r.b_to_a);

@@ -162,6 +162,7 @@ def test_compare_in_python_on_meshes_and_stores(tmp_path):
     assert r["symmetric"]["max"] == max(r["a_to_b"]["max"], r["b_to_a"]["max"])
     assert r["a_to_b"]["samples"] >= 200000 and r["a_to_b"]["edge_samples"] > 0
     assert "Hausdorff" in r["text"]
+    assert original.n_faces() == 69451 and abs(mesh.n_faces() - 6945) <= 70  # (lent, given back)
     # the simplified mesh as a store of many chunks: the samples on the original are the same,
     # so is every distance from them
     out = str(tmp_path / "s.ply")
@@ -177,5 +178,6 @@ def test_compare_in_python_on_meshes_and_stores(tmp_path):
     # a surface against itself: nothing apart
     same = mp.compare(original, original, samples=10000)
     assert same["symmetric"]["max"] < 1e-12 * d
+    assert original.n_faces() == 69451
     with pytest.raises(TypeError, match="Mesh or ChunkedMesh"):
         mp.compare(original, "bunny.obj")
