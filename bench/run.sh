@@ -5,13 +5,17 @@ BUILD=${1:-build}
 for b in "$BUILD"/bench/bench_*; do
   [ -x "$b" ] || continue
   case "$(basename "$b")" in
-    bench_simplify) continue ;;  # not Google Benchmark: run below with its sizes
+    bench_simplify | bench_peers) continue ;;  # not Google Benchmark: run below with sizes
   esac
   echo "== $(basename "$b")"
   "$b" --benchmark_counters_tabular=true
 done
 echo "== simplification against meshoptimizer (bench_simplify)"
 "$BUILD/bench/bench_simplify" ${MESHPIPE_SIMPLIFY_SIZES:-bunny 1M 4M 16M}
+if [ -x "$BUILD/bench/bench_peers" ]; then  # (built only where CGAL or OpenMesh is installed)
+  echo "== CGAL and OpenMesh simplification with the same compare (bench_peers)"
+  "$BUILD/bench/bench_peers" ${MESHPIPE_PEERS_SIZES:-bunny 1M}
+fi
 echo "== selections on a store (bench/bench_select.py)"
 /usr/bin/python3 "$(dirname "$0")/bench_select.py" --faces "${MESHPIPE_SELECT_FACES:-50M}" \
   --build "$BUILD"
