@@ -242,6 +242,9 @@ constexpr size_t kPartMinVertices = 50000;
 /// A batched pass considers at most this fraction of its candidates (cheapest first).
 constexpr double kBatchFraction = 0.5;
 
+/// Batched passes: how many candidates ahead of the one being tried its data is fetched.
+constexpr size_t kPrefetchAhead = 8;
+
 /// Groups of candidate blocks the batch's counting sort runs in parallel over.
 constexpr size_t kSortGroups = 16;
 
@@ -791,6 +794,8 @@ class Engine {
           nbr.erase(std::unique(nbr.begin(), nbr.end()), nbr.end());
         }
         if (nbr.empty()) continue;
+        // (the neighbours' data is read next, in a dependent chain: ask for it all at once)
+        for (uint32_t x : nbr) prefetch_vertex(x);
         // (a's part of the volume cost, once for all its edges)
         const Quadric sa = L_.volume_cost ? star_volume(a) : Quadric{};
         Cand c;
@@ -800,6 +805,16 @@ class Engine {
                 BItem{round_up(c.error), c.u, c.v, uint32_t(BucketQueue<Item>::bucket(c.cost))});
       }
     });
+  }
+
+  /// Ask the memory for what costing an edge to x reads of x (its quadric, its flags, its
+  /// triangle list), ahead of the dependent loads that need it.
+  void prefetch_vertex(uint32_t x) const {
+    const char* q = reinterpret_cast<const char*>(&Q_[x]);
+    __builtin_prefetch(q);
+    __builtin_prefetch(q + sizeof(Quadric) - 1);
+    __builtin_prefetch(&vt_off_[x]);
+    __builtin_prefetch(&P_[x]);
   }
 
   /// Batched passes: every edge's collapse costed (in parallel), the cheapest fraction sorted
@@ -954,7 +969,26 @@ class Engine {
       std::vector<std::vector<uint32_t>> mine(parts_);  // batch indices by the part of u
       for (uint32_t i = 0; i < order.size(); ++i) mine[part_[order[i].u]].push_back(i);
       tbb::parallel_for(uint32_t(0), parts_, [&](uint32_t q) {
-        for (uint32_t i : mine[q]) {
+        const std::vector<uint32_t>& my = mine[q];
+        for (size_t j = 0; j < my.size(); ++j) {
+          // (the candidates are in cost order, scattered over the part: ask for the data of
+          // one a few places ahead while this one is done)
+          if (j + kPrefetchAhead < my.size()) {
+            const BItem& ahead = order[my[j + kPrefetchAhead]];
+            __builtin_prefetch(&touched_[ahead.u]);
+            __builtin_prefetch(&touched_[ahead.v]);
+            __builtin_prefetch(&vt_off_[ahead.u]);
+            __builtin_prefetch(&vt_off_[ahead.v]);
+          }
+          if (j + kPrefetchAhead / 2 < my.size()) {  // (its offsets are in by now)
+            const BItem& ahead = order[my[j + kPrefetchAhead / 2]];
+            for (uint32_t w : {ahead.u, ahead.v}) {
+              __builtin_prefetch(&vt_[vt_off_[w]]);
+              __builtin_prefetch(&P_[w]);
+              __builtin_prefetch(&Q_[w]);
+            }
+          }
+          const uint32_t i = my[j];
           const BItem& it = order[i];
           const uint16_t pv = part_[it.v];
           if (pv == q && (touched_[it.u] == pass || touched_[it.v] == pass)) continue;
