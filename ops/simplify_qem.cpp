@@ -197,6 +197,12 @@ class BucketQueue {
   size_t size() const { return size_; }
   /// The bucket the last pop() came from (or below every entry's).
   size_t lowest() const { return lowest_; }
+  /// An entry that comes out after the next pop() (k more on), if it is in the same bucket
+  /// (for prefetching: what is pushed in between comes out first).
+  const Item* ahead(size_t k) const {
+    const std::vector<Item>& b = buckets_[lowest_];
+    return b.size() > k ? &b[b.size() - 1 - k] : nullptr;
+  }
   Item pop() {
     while (buckets_[lowest_].empty()) ++lowest_;
     Item it = buckets_[lowest_].back();
@@ -1100,6 +1106,13 @@ class Engine {
         }
       }
       const Item it = heap_.pop();
+      if (const Item* next = heap_.ahead(kPrefetchAhead / 2))  // (in cost order: scattered)
+        for (uint32_t w : {next->u, next->v}) {
+          __builtin_prefetch(&stamp_[w]);
+          __builtin_prefetch(&gslot_[w]);
+          __builtin_prefetch(&P_[w]);
+          __builtin_prefetch(&Q_[w]);
+        }
       if (!vert_alive_[it.u] || !vert_alive_[it.v] || stamp_[it.u] != it.su ||
           stamp_[it.v] != it.sv)
         continue;
