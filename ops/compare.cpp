@@ -245,13 +245,18 @@ thread_local std::vector<std::pair<double, uint32_t>> Target::order_;
 
 struct Accum {
   std::atomic<uint64_t> n{0}, edge_n{0};
-  double max = 0, sum = 0, sum2 = 0;
+  double max = -1, sum = 0, sum2 = 0;
+  Vec3 max_at = Vec3::Zero();
   std::mutex mu;
-  void add(uint64_t k, uint64_t ek, double mx, double s, double s2) {
+  /// `mx_at`: where `mx` was found. (Of equal maxima, the point first in x, y, z: the same
+  /// whatever order the chunks come in.)
+  void add(uint64_t k, uint64_t ek, double mx, const Vec3& mx_at, double s, double s2) {
     n += k;
     edge_n += ek;
     std::lock_guard<std::mutex> l(mu);
-    max = std::max(max, mx);
+    if (mx > max || (mx == max && std::lexicographical_compare(mx_at.data(), mx_at.data() + 3,
+                                                               max_at.data(), max_at.data() + 3)))
+      max = mx, max_at = mx_at;
     sum += s;
     sum2 += s2;
   }
@@ -259,7 +264,8 @@ struct Accum {
     DistanceStats d;
     d.samples = n;
     d.edge_samples = edge_n;
-    d.max = max;
+    d.max = std::max(0.0, max);
+    d.max_at = max_at;
     d.mean = n ? sum / n : 0;
     d.rms = n ? std::sqrt(sum2 / n) : 0;
     return d;
@@ -342,8 +348,9 @@ constexpr size_t kSeedsPerSurface = 4096;
 
 /// The largest distance near a seed: a pattern search over its triangle (steps along u, v
 /// and u - v, halved when none climbs), from `h` (a step in u and v) down to 1e-4 of it.
+/// Returns the distance and its point.
 template <class F>
-double climb(const Seed& s, double h, F&& distance) {
+std::pair<double, Vec3> climb(const Seed& s, double h, F&& distance) {
   double u = s.u, v = s.v, best = s.d;
   auto at = [&](double x, double y) {
     x = std::clamp(x, 0.0, 1.0);
@@ -367,7 +374,7 @@ double climb(const Seed& s, double h, F&& distance) {
     }
     if (!moved) h *= 0.5;
   }
-  return best;
+  return {best, Vec3(s.a + u * (s.b - s.a) + v * (s.c - s.a))};
 }
 
 /// Sample `src` (vertices + `density` samples per unit area, + `edge_density` per unit
@@ -385,7 +392,11 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
         // (the edges' own random numbers: the area samples stay those of a run without)
         std::mt19937_64 rng_e(seed * 0xD1B54A32D192ED03ull + ch.id);
         uint64_t n = 0, en = 0;
-        double mx = 0, s = 0, s2 = 0;
+        double mx = -1, s = 0, s2 = 0;
+        Vec3 mx_at = Vec3::Zero();
+        auto top = [&](double d, const Vec3& p) {
+          if (d > mx) mx = d, mx_at = p;
+        };
         Target::Probe probe;
         const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
         Seeds seeds(
@@ -393,7 +404,7 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
         auto measure = [&](const Vec3& p) {
           const double d = dst.distance(p, probe, &among);
           ++n;
-          mx = std::max(mx, d);
+          top(d, p);
           s += d;
           s2 += d * d;
           return d;
@@ -426,8 +437,9 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
               while (carry_e >= 1.0) {
                 carry_e -= 1.0;
                 const double t = U(rng_e);
-                const double d = dst.distance(e0 + t * (e1 - e0), probe, &among);
-                mx = std::max(mx, d);
+                const Vec3 p = e0 + t * (e1 - e0);
+                const double d = dst.distance(p, probe, &among);
+                top(d, p);
                 ++en;
                 // (climbed from over the part of the face between the edge and its centre)
                 if (refine)
@@ -441,13 +453,15 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
         for (const Seed& sd : seeds.all()) {
           const double len = std::min((sd.b - sd.a).norm(), (sd.c - sd.a).norm());
           const double h = len > 0 ? std::min(0.5, spacing / len) : 0.0;
-          if (h > 0)
-            mx = std::max(mx, climb(sd, h, [&](const Vec3& p) {
-                            ++en;
-                            return dst.distance(p, probe, &among);
-                          }));
+          if (h > 0) {
+            const auto [d, p] = climb(sd, h, [&](const Vec3& p) {
+              ++en;
+              return dst.distance(p, probe, &among);
+            });
+            top(d, p);
+          }
         }
-        acc.add(n, en, mx, s, s2);
+        acc.add(n, en, mx, mx_at, s, s2);
       },
       progress);
 }
@@ -502,6 +516,7 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
   r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
   r.symmetric.edge_samples = r.a_to_b.edge_samples + r.b_to_a.edge_samples;
   r.symmetric.max = std::max(r.a_to_b.max, r.b_to_a.max);
+  r.symmetric.max_at = r.b_to_a.max > r.a_to_b.max ? r.b_to_a.max_at : r.a_to_b.max_at;
   const double n = double(r.symmetric.samples);
   r.symmetric.mean = n ? (ab.sum + ba.sum) / n : 0;
   r.symmetric.rms = n ? std::sqrt((ab.sum2 + ba.sum2) / n) : 0;
@@ -523,6 +538,11 @@ std::string to_text(const CompareResult& r) {
   row("A -> B", r.a_to_b);
   row("B -> A", r.b_to_a);
   row("symmetric (Hausdorff)", r.symmetric);
+  if (r.symmetric.samples) {
+    const Vec3& p = r.symmetric.max_at;
+    o << "largest distance at (" << p.x() << ", " << p.y() << ", " << p.z() << ") on "
+      << (r.b_to_a.max > r.a_to_b.max ? "B" : "A") << "\n";
+  }
   o << "time " << r.seconds << " s\n";
   return o.str();
 }

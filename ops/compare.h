@@ -45,6 +45,10 @@ struct DistanceStats {
   /// the max only
   uint64_t edge_samples = 0;
   double max = 0, mean = 0, rms = 0;
+  /// Where the largest distance was found: the point of the sampled surface (in the meshes'
+  /// coordinates) farthest from the other surface; where to look first in a viewer. (0, 0, 0)
+  /// if there were no samples.
+  Vec3 max_at = Vec3::Zero();
 };
 
 /// What compare_meshes() measured.

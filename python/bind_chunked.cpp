@@ -1019,6 +1019,7 @@ py::dict distance_stats(const DistanceStats& d) {
   x["max"] = d.max;
   x["mean"] = d.mean;
   x["rms"] = d.rms;
+  x["max_at"] = py::make_tuple(d.max_at.x(), d.max_at.y(), d.max_at.z());
   return x;
 }
 
@@ -1064,7 +1065,7 @@ void bind_compare(py::module_& m) {
       "most 20 million) plus every vertex; sample_edges adds samples along the edges and\n"
       "refine_max a climb from the largest distances to their peaks (both for the max only).\n"
       "memory: bytes for the other surface's query structures ('1G'; '' = 1 GiB).\n"
-      "Returns {'a_to_b', 'b_to_a', 'symmetric': {samples, edge_samples, max, mean, rms},\n"
+      "Returns {'a_to_b', 'b_to_a', 'symmetric': {samples, edge_samples, max, mean, rms, max_at},\n"
       "'diagonal': of both bounding boxes (the relative unit), 'seconds', 'text': the report}.");
 }
 

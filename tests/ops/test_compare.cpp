@@ -198,6 +198,14 @@ TEST(Compare, TheLargestDistanceIsFoundWhereItLiesOnAnEdge) {
   EXPECT_GE(full.b_to_a.max, peak - 1e-6 * peak) << to_text(full);
   EXPECT_LE(full.b_to_a.max, 1 - c30 + 1e-12) << to_text(full);
   EXPECT_GT(full.b_to_a.edge_samples, 0u);
+  // and says where: the middle of the long edge, the point whose distance it is
+  EXPECT_LT((full.b_to_a.max_at - Vec3(0, 0, c30)).norm(), 1e-3) << full.b_to_a.max_at.transpose();
+  EXPECT_NEAR(brute_distance(ball, full.b_to_a.max_at), full.b_to_a.max, 1e-6);
+  // (the sphere's far side is farther from the lens: the symmetric maximum is there)
+  EXPECT_NEAR(brute_distance(lens, full.a_to_b.max_at), full.a_to_b.max, 1e-6);
+  ASSERT_GT(full.a_to_b.max, full.b_to_a.max);
+  EXPECT_EQ(full.symmetric.max_at, full.a_to_b.max_at);
+  EXPECT_NE(to_text(full).find("largest distance at"), std::string::npos);
   co.sample_edges = false;
   co.refine_max = false;
   const CompareResult plain = compare_meshes(a, b, co);

@@ -162,6 +162,14 @@ def test_compare_in_python_on_meshes_and_stores(tmp_path):
     assert r["symmetric"]["max"] == max(r["a_to_b"]["max"], r["b_to_a"]["max"])
     assert r["a_to_b"]["samples"] >= 200000 and r["a_to_b"]["edge_samples"] > 0
     assert "Hausdorff" in r["text"]
+    # where the largest distance is: a point of the surface it was sampled on, that far from
+    # the other one (here the simplified surface is the farther)
+    far = r["b_to_a"] if r["b_to_a"]["max"] > r["a_to_b"]["max"] else r["a_to_b"]
+    assert r["symmetric"]["max_at"] == far["max_at"] and len(far["max_at"]) == 3
+    lo, hi = np.min(original.points(), axis=0), np.max(original.points(), axis=0)
+    assert np.all(np.array(far["max_at"]) >= lo - 0.01 * d)
+    assert np.all(np.array(far["max_at"]) <= hi + 0.01 * d)
+    assert "largest distance at" in r["text"]
     assert original.n_faces() == 69451 and abs(mesh.n_faces() - 6945) <= 70  # (lent, given back)
     # the simplified mesh as a store of many chunks: the samples on the original are the same,
     # so is every distance from them
