@@ -141,6 +141,7 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
     }
   }
   HalfedgeMesh m(old.chunk_id());
+  m.set_precision(old.precision());  // (a scan in doubles is written back in doubles)
   m.reserve(old_of_new.size(), 3 * s.tris.size() / 2, s.tris.size());
   for (uint32_t o : old_of_new) m.add_vertex(s.points[o]);
   std::vector<uint64_t> offsets, indices;
@@ -350,12 +351,20 @@ const PropertyContainer& face_props(const HalfedgeMesh& m) {
   return m.face_property_container();
 }
 
+/// The precision positions are written back in: double if any member's file had doubles.
+Precision members_precision(const std::vector<const Chunk*>& ms) {
+  for (const Chunk* c : ms)
+    if (c->mesh.precision() == Precision::Float64) return Precision::Float64;
+  return Precision::Float32;
+}
+
 /// Merge chunks [lo, hi) into chunk `id`: vertices united by global id, faces and vertex/face
 /// properties carried; vertices with copies outside the group get a provisional seam entry
 /// (no copies listed) so that rematch() knows they may be shared.
 Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo, uint32_t hi) {
   Chunk out(id);
   HalfedgeMesh& m = out.mesh;
+  m.set_precision(members_precision(ms));
   std::unordered_map<uint64_t, uint32_t> index;
   std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local)
   std::vector<uint8_t> outside;
@@ -497,6 +506,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
       for (uint32_t v : s.tris[t]) used[v] = 1;
   Chunk out(id);
   HalfedgeMesh& m = out.mesh;
+  m.set_precision(members_precision(ms));
   std::vector<uint32_t> new_of_old(vsrc.size(), ~0u), old_of_new;
   for (uint32_t v = 0; v < vsrc.size(); ++v)
     if (used[v] || isolated[v]) {

@@ -80,7 +80,10 @@ struct SimplifyResult {
 
 /// Simplify an in-memory mesh in place (triangles; polygons are fanned into triangles first).
 /// Vertex and face properties of the surviving elements are kept (a moved vertex keeps its
-/// own values); halfedge and edge properties are dropped.
+/// own values); halfedge and edge properties are dropped. Coordinates far from the origin (a
+/// georeferenced scan) are simplified as well as at the origin (the run is relative to the
+/// mesh's centre; vertices it does not move keep their coordinates bit for bit), and a mesh
+/// read from doubles stays in doubles.
 /// @param movable  if not null, one flag per vertex (vertices_size()): only flagged vertices
 ///                 may be moved or removed (the paper's `selection`); null = all may
 /// @throws InvalidArgument on bad options or a movable mask of the wrong size

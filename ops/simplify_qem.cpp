@@ -1629,11 +1629,68 @@ bool worth_renumbering(const std::vector<Vec3>& points,
   return spread[spread.size() / 2] > kScatteredSpread;
 }
 
-}  // namespace
+/// Runs the engine on positions relative to the centre of their bounding box, when it lies
+/// farther from the origin than the box is wide (a georeferenced scan: 5e6 m with detail in
+/// mm). The quadrics hold a plane's d^2 (2.5e13 there) and their values at a point cancel
+/// down to the squared distance (1e-6): in absolute coordinates a collapse's error is lost in
+/// rounding (the bunny, scaled to 15 m and moved to UTM coordinates, came out 12 times farther
+/// from its input on average). On the way out the positions are moved back, and those the run
+/// did not move are given back bit for bit (x - c + c is not always x).
+class Recentring {
+ public:
+  /// `input`: the caller's positions as they were on entry, if kept (else copied here, when
+  /// recentring).
+  Recentring(std::vector<Vec3>& points, const std::vector<Vec3>* input) : points_(points) {
+    BBox box;
+    for (const Vec3& x : points) box.add(x);
+    if (points.empty()) return;
+    const Vec3 c = 0.5 * (box.min + box.max);
+    if (!(c.norm() > (box.max - box.min).norm())) return;
+    on_ = true;
+    c_ = c;
+    if (input && input->size() == points.size()) {
+      keep_ = input;
+    } else {
+      copy_ = points;
+      keep_ = &copy_;
+    }
+    for (Vec3& x : points) x -= c_;
+  }
+  bool on() const { return on_; }
+  /// The input for the fitting: the caller's, or (recentred) none: the engine copies the
+  /// recentred points.
+  const std::vector<Vec3>* input(const std::vector<Vec3>* caller) const {
+    return on_ ? nullptr : caller;
+  }
+  /// Steps as the engine takes them (placements relative to the centre).
+  std::vector<Step> to_engine(const std::vector<Step>& steps) const {
+    std::vector<Step> r = steps;
+    if (on_)
+      for (Step& st : r) st.p -= c_;
+    return r;
+  }
+  /// Back to the caller's coordinates: the points, and the steps recorded.
+  void restore(Output& out) {
+    if (!on_) return;
+    for (size_t i = 0; i < points_.size(); ++i) {
+      const Vec3& k = (*keep_)[i];
+      points_[i] = points_[i] == Vec3(k - c_) ? k : Vec3(points_[i] + c_);
+    }
+    for (Step& st : out.steps) st.p += c_;
+  }
 
-Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
-                const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+ private:
+  std::vector<Vec3>& points_;
+  bool on_ = false;
+  Vec3 c_ = Vec3::Zero();
+  const std::vector<Vec3>* keep_ = nullptr;
+  std::vector<Vec3> copy_;
+};
+
+/// simplify() on positions as they are.
+Output simplify_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+                     const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
+                     const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     r.forget_new();
@@ -1649,12 +1706,10 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
   return e.run(record_curve, cancelled);
 }
 
-Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
-              const std::vector<uint8_t>& locked, const Limits& limits,
-              const std::vector<Step>& steps, const std::vector<Vec3>* input) {
-  for (const Step& s : steps)  // (before the caller's vectors are touched)
-    if (s.u >= points.size() || s.v >= points.size())
-      throw std::logic_error("qem::replay: the steps were recorded on another input");
+/// replay() on positions as they are.
+Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+                   const std::vector<uint8_t>& locked, const Limits& limits,
+                   const std::vector<Step>& steps, const std::vector<Vec3>* input) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     const std::vector<Step> mine = r.to_new(steps);
@@ -1669,6 +1724,30 @@ Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& t
   }
   Engine e(points, triangles, locked, limits, input);
   return e.replay(steps);
+}
+
+}  // namespace
+
+Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+                const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
+                const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+  Recentring rc(points, input);
+  Output out =
+      simplify_here(points, triangles, locked, limits, record_curve, cancelled, rc.input(input));
+  rc.restore(out);
+  return out;
+}
+
+Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
+              const std::vector<uint8_t>& locked, const Limits& limits,
+              const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+  for (const Step& s : steps)  // (before the caller's vectors are touched)
+    if (s.u >= points.size() || s.v >= points.size())
+      throw std::logic_error("qem::replay: the steps were recorded on another input");
+  Recentring rc(points, input);
+  Output out = replay_here(points, triangles, locked, limits, rc.to_engine(steps), rc.input(input));
+  rc.restore(out);
+  return out;
 }
 
 }  // namespace meshpipe::qem

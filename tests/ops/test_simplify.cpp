@@ -12,6 +12,7 @@
 
 #include "core/mesh_builder.h"
 #include "ooc/chunked_mesh.h"
+#include "ooc/export.h"
 #include "ooc/importer.h"
 #include "ooc/mesh_io.h"
 #include "ooc/ply_io.h"
@@ -188,6 +189,97 @@ TEST(Simplify, LockedVerticesKeepTheirPositionsBitForBit) {
   auto after = positions(m);
   for (auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
   EXPECT_TRUE(m.check_topology().ok());
+}
+
+TEST(Simplify, AGeoreferencedScanSimplifiesAsWellAsOneAtTheOrigin) {
+  // The bunny as a 15 m object in UTM coordinates (doubles): the quadrics are taken relative
+  // to its centre, so it comes out as near its input as the same bunny at the origin (in
+  // absolute coordinates: 2.4x the mean distance, 2.9x the largest), its locked vertices
+  // keep their coordinates bit for bit, and it is written back in doubles (it was written
+  // in floats: 0.5 m steps there).
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  const Vec3 utm(512345.0, 5234567.0, 312.0);
+  HalfedgeMesh at0 = load_mesh(bunny()).mesh;
+  for (Vec3& p : at0.positions()) p *= 100;
+  at0.set_precision(Precision::Float64);
+  HalfedgeMesh geo = at0;
+  for (Vec3& p : geo.positions()) p += utm;
+  const ChunkedMesh in0 = ChunkedMesh::from_mesh(at0), in_geo = ChunkedMesh::from_mesh(geo);
+  std::set<std::array<double, 3>> rim;  // the boundary, locked
+  for (Vertex v : geo.vertices())
+    if (geo.is_boundary(v))
+      rim.insert({geo.position(v).x(), geo.position(v).y(), geo.position(v).z()});
+  ASSERT_GT(rim.size(), 100u);
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  o.lock_boundary = true;
+  simplify(at0, nullptr, o);
+  simplify(geo, nullptr, o);
+  EXPECT_EQ(geo.n_faces(), at0.n_faces());
+  const auto after = positions(geo);
+  for (const auto& p : rim) ASSERT_TRUE(after.count(p)) << "a locked vertex moved";
+  CompareOptions co;
+  co.samples = 300000;
+  const CompareResult e0 = compare_meshes(in0, ChunkedMesh::from_mesh(at0), co);
+  const CompareResult eg = compare_meshes(in_geo, ChunkedMesh::from_mesh(geo), co);
+  EXPECT_LT(eg.symmetric.mean, 1.05 * e0.symmetric.mean) << to_text(eg) << to_text(e0);
+  EXPECT_LT(eg.symmetric.max, 1.1 * e0.symmetric.max) << to_text(eg) << to_text(e0);
+  // written and read back: the same positions
+  EXPECT_EQ(geo.precision(), Precision::Float64);
+  const std::string out = tmp("geo.ply");
+  save_mesh(geo, out);
+  const HalfedgeMesh back = load_mesh(out).mesh;
+  ASSERT_EQ(back.n_vertices(), geo.n_vertices());
+  EXPECT_EQ(positions(back), positions(geo));
+  fs::remove(out);
+}
+
+TEST(Simplify, AGeoreferencedStoreSimplifiesAsWellAsOneAtTheOrigin) {
+  // the same in chunks: each chunk's run is relative to its own centre, the seams (locked)
+  // keep their coordinates bit for bit, so the chunks still meet; the result stays in doubles
+  if (!fs::exists(bunny())) GTEST_SKIP();
+  HalfedgeMesh m = load_mesh(bunny()).mesh;
+  for (Vec3& p : m.positions()) p *= 100;
+  m.set_precision(Precision::Float64);
+  double err[2] = {0, 0}, mean[2] = {0, 0};
+  for (int geo = 0; geo < 2; ++geo) {
+    if (geo)
+      for (Vec3& p : m.positions()) p += Vec3(512345.0, 5234567.0, 312.0);
+    const std::string in = tmp("geo_in.ply");
+    save_mesh(m, in);
+    const std::string store = import_store(in, "geo.mps", 4000);
+    ChunkedMesh cm = ChunkedMesh::open(store, 4 << 20);
+    ASSERT_GT(cm.n_chunks(), 10u);
+    SimplifyOptions o;
+    o.ratio = 0.1;
+    simplify(cm, nullptr, o);
+    EXPECT_NEAR(double(cm.n_faces()), 6945.0, 69.5);
+    bool doubles = true;
+    cm.for_each_chunk([&](const Chunk& ch) {
+      if (ch.mesh.precision() != Precision::Float64) doubles = false;
+    });
+    EXPECT_TRUE(doubles);
+    cm.commit();
+    const std::string out = tmp("geo_out.ply");
+    export_store(store, out);
+    const HalfedgeMesh back = load_mesh(out).mesh;
+    EXPECT_EQ(back.precision(), Precision::Float64);
+    EXPECT_EQ(back.n_faces(), cm.n_faces());
+    // no cracks between chunks: no more border than the bunny's own holes had (223 edges)
+    EXPECT_LE(boundary_edges(back), 223u);
+    CompareOptions co;
+    co.samples = 300000;
+    const CompareResult r =
+        compare_meshes(ChunkedMesh::from_mesh(m), ChunkedMesh::from_mesh(back), co);
+    err[geo] = r.symmetric.max / r.diagonal;
+    mean[geo] = r.symmetric.mean / r.diagonal;
+    fs::remove_all(store);
+    fs::remove(in);
+    fs::remove(out);
+  }
+  // (before: 0.91% / 0.038% of the diagonal in UTM coordinates, 0.26% / 0.015% at the origin)
+  EXPECT_LT(mean[1], 1.2 * mean[0]) << mean[1] << " vs " << mean[0];
+  EXPECT_LT(err[1], 1.5 * err[0]) << err[1] << " vs " << err[0];
 }
 
 TEST(Simplify, LockedBoundaryKeepsEveryLoopAndVertex) {
