@@ -254,12 +254,20 @@ constexpr size_t kPrefetchAhead = 8;
 /// Groups of candidate blocks the batch's counting sort runs in parallel over.
 constexpr size_t kSortGroups = 16;
 
+/// Where the engine's positions are relative to the caller's: (x - origin) * scale (see
+/// Normalizing).
+struct Frame {
+  Vec3 origin = Vec3::Zero();
+  double scale = 1;
+};
+
 class Engine {
  public:
+  /// `input`: the caller's positions on entry (in the caller's frame: `frame` maps them).
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
          const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input,
-         const uint32_t* input_map = nullptr)
-      : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()) {
+         const uint32_t* input_map = nullptr, const Frame& frame = {})
+      : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()), frame_(frame) {
     // (fresh arrays, first written by both cores: see parallel_fill)
     const size_t nl = locked.size();
     parallel_fill(locked_, nv_, [&](size_t i) { return i < nl ? locked[i] : uint8_t(0); });
@@ -278,6 +286,7 @@ class Engine {
       } else {
         orig_copy_.assign(P_.begin(), P_.end());
         orig_ = orig_copy_.data();
+        frame_ = Frame{};  // (the copy is in the engine's frame)
       }
       used0_.assign(vert_alive_.begin(), vert_alive_.end());
     }
@@ -1454,7 +1463,11 @@ class Engine {
   HugeVector<uint32_t> parent_;          // the vertex each removed vertex went into (fitting)
   const Vec3* orig_ = nullptr;          // the input positions (fitting): the caller's or orig_copy_
   const uint32_t* orig_map_ = nullptr;  // the caller's index of each vertex in orig_ (or none)
-  const Vec3& orig(uint32_t x) const { return orig_[orig_map_ ? orig_map_[x] : x]; }
+  /// Input position x, in the engine's frame.
+  Vec3 orig(uint32_t x) const {
+    return (orig_[orig_map_ ? orig_map_[x] : x] - frame_.origin) * frame_.scale;
+  }
+  Frame frame_;  // of orig_
   HugeVector<Vec3> orig_copy_;
   std::vector<uint8_t> used0_;  // vertices used by a triangle at the start (fitting)
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;
@@ -1629,60 +1642,84 @@ bool worth_renumbering(const std::vector<Vec3>& points,
   return spread[spread.size() / 2] > kScatteredSpread;
 }
 
-/// Runs the engine on positions relative to the centre of their bounding box, when it lies
-/// farther from the origin than the box is wide (a georeferenced scan: 5e6 m with detail in
-/// mm). The quadrics hold a plane's d^2 (2.5e13 there) and their values at a point cancel
-/// down to the squared distance (1e-6): in absolute coordinates a collapse's error is lost in
-/// rounding (the bunny, scaled to 15 m and moved to UTM coordinates, came out 12 times farther
-/// from its input on average). On the way out the positions are moved back, and those the run
-/// did not move are given back bit for bit (x - c + c is not always x).
-class Recentring {
+/// Runs the engine on positions in a frame of its own: relative to the centre of their
+/// bounding box when it lies farther from the origin than the box is wide (a georeferenced
+/// scan: 5e6 m with detail in mm), and scaled by the power of two that brings the box's
+/// largest side to [1, 2).
+/// - The centre: the quadrics hold a plane's d^2 (2.5e13 there) and their values at a point
+///   cancel down to the squared distance (1e-6): in absolute coordinates a collapse's error is
+///   lost in rounding (the bunny, scaled to 15 m and moved to UTM coordinates, came out 2.4x
+///   farther from its input on average).
+/// - The scale: the volume cost grows as the sixth power of the size and the queue's buckets
+///   span 2^-220..2^220: a mesh in very small or very large units had every cost in one
+///   bucket, or overflowed (x 1e200: stuck at half the faces; x 1e-200: no collapse at all).
+///   A power of two scales every number the engine computes exactly: a mesh of ordinary size
+///   gives the same result bit for bit.
+/// On the way out the positions, errors and recorded steps are put back in the caller's
+/// frame, and the positions the run did not move are given back bit for bit.
+class Normalizing {
  public:
   /// `input`: the caller's positions as they were on entry, if kept (else copied here, when
-  /// recentring).
-  Recentring(std::vector<Vec3>& points, const std::vector<Vec3>* input) : points_(points) {
+  /// moved).
+  Normalizing(std::vector<Vec3>& points, const std::vector<Vec3>* input, const Limits& limits)
+      : points_(points), limits_(limits) {
     BBox box;
     for (const Vec3& x : points) box.add(x);
     if (points.empty()) return;
-    const Vec3 c = 0.5 * (box.min + box.max);
-    if (!(c.norm() > (box.max - box.min).norm())) return;
+    // (the largest extent and coordinate, not Euclidean norms: their squares would overflow
+    // or underflow where this matters)
+    const double size = (box.max - box.min).cwiseAbs().maxCoeff();
+    const Vec3 c = 0.5 * box.min + 0.5 * box.max;
+    if (c.cwiseAbs().maxCoeff() > size) c_ = c;
+    if (size > 0 && std::isfinite(size)) s_ = std::ldexp(1.0, -std::ilogb(size));
+    if (c_ == Vec3::Zero() && s_ == 1) return;
     on_ = true;
-    c_ = c;
     if (input && input->size() == points.size()) {
       keep_ = input;
     } else {
       copy_ = points;
       keep_ = &copy_;
     }
-    for (Vec3& x : points) x -= c_;
+    for (Vec3& x : points) x = (x - c_) * s_;
+    limits_.max_error *= s_;
+    limits_.edge_length *= s_;
+    limits_.hausdorff *= s_;
   }
-  bool on() const { return on_; }
-  /// The input for the fitting: the caller's, or (recentred) none: the engine copies the
-  /// recentred points.
-  const std::vector<Vec3>* input(const std::vector<Vec3>* caller) const {
-    return on_ ? nullptr : caller;
-  }
-  /// Steps as the engine takes them (placements relative to the centre).
+  /// The limits in the engine's frame.
+  const Limits& limits() const { return limits_; }
+  /// The engine's frame, relative to the caller's (for the input positions it reads).
+  Frame frame() const { return Frame{c_, s_}; }
+  /// Steps as the engine takes them.
   std::vector<Step> to_engine(const std::vector<Step>& steps) const {
     std::vector<Step> r = steps;
     if (on_)
-      for (Step& st : r) st.p -= c_;
+      for (Step& st : r) {
+        st.p = (st.p - c_) * s_;
+        st.error = float(st.error * s_);
+      }
     return r;
   }
-  /// Back to the caller's coordinates: the points, and the steps recorded.
+  /// Back to the caller's frame: the points, the errors and the steps recorded.
   void restore(Output& out) {
     if (!on_) return;
     for (size_t i = 0; i < points_.size(); ++i) {
       const Vec3& k = (*keep_)[i];
-      points_[i] = points_[i] == Vec3(k - c_) ? k : Vec3(points_[i] + c_);
+      points_[i] = points_[i] == Vec3((k - c_) * s_) ? k : Vec3(points_[i] / s_ + c_);
     }
-    for (Step& st : out.steps) st.p += c_;
+    out.max_error /= s_;
+    for (double& e : out.curve.error) e /= s_;
+    for (Step& st : out.steps) {
+      st.p = st.p / s_ + c_;
+      st.error = float(st.error / s_);
+    }
   }
 
  private:
   std::vector<Vec3>& points_;
+  Limits limits_;
   bool on_ = false;
   Vec3 c_ = Vec3::Zero();
+  double s_ = 1;
   const std::vector<Vec3>* keep_ = nullptr;
   std::vector<Vec3> copy_;
 };
@@ -1690,39 +1727,41 @@ class Recentring {
 /// simplify() on positions as they are.
 Output simplify_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                      const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                     const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+                     const std::function<bool()>& cancelled, const std::vector<Vec3>* input,
+                     const Frame& frame) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     r.forget_new();
     Output out;
     {
-      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index());
+      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index(), frame);
       out = e.run(record_curve, cancelled);
     }
     r.restore(points, triangles, out);
     return out;
   }
-  Engine e(points, triangles, locked, limits, input);
+  Engine e(points, triangles, locked, limits, input, nullptr, frame);
   return e.run(record_curve, cancelled);
 }
 
 /// replay() on positions as they are.
 Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                    const std::vector<uint8_t>& locked, const Limits& limits,
-                   const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+                   const std::vector<Step>& steps, const std::vector<Vec3>* input,
+                   const Frame& frame) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     const std::vector<Step> mine = r.to_new(steps);
     r.forget_new();
     Output out;
     {
-      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index());
+      Engine e(r.points(), r.triangles(), r.locked(), limits, input, r.input_index(), frame);
       out = e.replay(mine);
     }
     r.restore(points, triangles, out);
     return out;
   }
-  Engine e(points, triangles, locked, limits, input);
+  Engine e(points, triangles, locked, limits, input, nullptr, frame);
   return e.replay(steps);
 }
 
@@ -1731,9 +1770,9 @@ Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
                 const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
-  Recentring rc(points, input);
-  Output out =
-      simplify_here(points, triangles, locked, limits, record_curve, cancelled, rc.input(input));
+  Normalizing rc(points, input, limits);
+  Output out = simplify_here(points, triangles, locked, rc.limits(), record_curve, cancelled, input,
+                             rc.frame());
   rc.restore(out);
   return out;
 }
@@ -1744,8 +1783,9 @@ Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& t
   for (const Step& s : steps)  // (before the caller's vectors are touched)
     if (s.u >= points.size() || s.v >= points.size())
       throw std::logic_error("qem::replay: the steps were recorded on another input");
-  Recentring rc(points, input);
-  Output out = replay_here(points, triangles, locked, limits, rc.to_engine(steps), rc.input(input));
+  Normalizing rc(points, input, limits);
+  Output out =
+      replay_here(points, triangles, locked, rc.limits(), rc.to_engine(steps), input, rc.frame());
   rc.restore(out);
   return out;
 }

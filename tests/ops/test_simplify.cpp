@@ -234,6 +234,42 @@ TEST(Simplify, AGeoreferencedScanSimplifiesAsWellAsOneAtTheOrigin) {
   fs::remove(out);
 }
 
+TEST(Simplify, AnyUnitGivesTheSameResult) {
+  // The engine works at a scale of its own (a power of two): a mesh in tiny or huge units
+  // simplifies exactly as the same mesh at an ordinary size, scaled (the volume cost goes as
+  // the sixth power of the size: at 1e-200 every cost underflowed and nothing collapsed, at
+  // 1e200 they overflowed and the run stopped at half the faces).
+  HalfedgeMesh base = grid(40);
+  for (Vertex v : base.vertices()) {
+    Vec3 p = base.position(v);
+    p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
+    base.position(v) = p;
+  }
+  SimplifyOptions o;
+  o.ratio = 0.1;
+  HalfedgeMesh ref = base;
+  const SimplifyResult r0 = simplify(ref, nullptr, o);
+  ASSERT_NEAR(double(ref.n_faces()), 0.1 * base.n_faces(), 0.01 * base.n_faces());
+  for (const int e : {-600, -100, 100, 600}) {
+    HalfedgeMesh m = base;
+    for (Vec3& p : m.positions()) p = std::ldexp(1.0, e) * p;
+    const SimplifyResult r = simplify(m, nullptr, o);
+    ASSERT_EQ(m.n_faces(), ref.n_faces()) << "2^" << e;
+    EXPECT_EQ(r.max_error, std::ldexp(r0.max_error, e));
+    for (Vertex v : ref.vertices())
+      ASSERT_EQ(m.position(v), std::ldexp(1.0, e) * ref.position(v)) << "2^" << e;
+  }
+  for (const double k : {1e-200, 1e200}) {  // and not a power of two: near the target alike
+    HalfedgeMesh m = base;
+    for (Vec3& p : m.positions()) p *= k;
+    const SimplifyResult r = simplify(m, nullptr, o);
+    EXPECT_NEAR(double(m.n_faces()), double(ref.n_faces()), 0.01 * base.n_faces()) << k;
+    EXPECT_GT(r.max_error, 0.5 * k * r0.max_error);
+    EXPECT_LT(r.max_error, 2.0 * k * r0.max_error);
+    EXPECT_TRUE(m.check_topology().ok());
+  }
+}
+
 TEST(Simplify, AGeoreferencedStoreSimplifiesAsWellAsOneAtTheOrigin) {
   // the same in chunks: each chunk's run is relative to its own centre, the seams (locked)
   // keep their coordinates bit for bit, so the chunks still meet; the result stays in doubles
