@@ -190,6 +190,7 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   }
   qem::Limits L = limits_of(opt);
   L.target_faces = target_faces(opt, s.tris.size(), mesh.n_vertices());
+  res.target_faces = L.target_faces;
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   bool cancelled = false;
   const uint64_t start_faces = s.tris.size();
@@ -749,6 +750,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   res.faces_before = mesh.n_faces();
   res.vertices_before = mesh.n_vertices();
   const uint64_t goal = target_faces(opt, res.faces_before, res.vertices_before);
+  res.target_faces = goal;
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
   // goal is met within 1% or one chunk is left (or a pass gains nothing).

@@ -68,6 +68,12 @@ struct SimplifyPass {
 /// What simplify() did.
 struct SimplifyResult {
   uint64_t faces_before = 0, faces_after = 0;
+  /// The faces aimed at (from n_faces, n_vertices or ratio; 1 for max_error alone). Above it
+  /// by more than 1% means the run stopped early: at the error limit, or where no collapse
+  /// the locks and guards allow was left (see target_met()).
+  uint64_t target_faces = 0;
+  /// faces_after is within 1% (and two faces) of target_faces.
+  bool target_met() const { return faces_after <= target_faces + target_faces / 100 + 2; }
   uint64_t vertices_before = 0, vertices_after = 0;
   uint64_t collapses = 0;
   /// Largest error of a collapse done: the root mean square distance from the new vertex to

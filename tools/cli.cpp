@@ -451,6 +451,16 @@ int cmd_simplify(int argc, char** argv) {
         "  pass %zu: %llu chunks, %llu -> %llu faces, error budget %.6g, %.2f s\n", i + 1,
         (unsigned long long)r.passes[i].chunks, (unsigned long long)r.passes[i].faces_before,
         (unsigned long long)r.passes[i].faces_after, r.passes[i].error_limit, r.passes[i].seconds);
+  if (!r.target_met()) {
+    if (o.max_error > 0 && r.max_error >= 0.5 * o.max_error)
+      std::printf("stopped above the target of %llu faces: at the error limit %.6g\n",
+                  (unsigned long long)r.target_faces, o.max_error);
+    else
+      std::printf(
+          "stopped above the target of %llu faces: no collapse is left that the locks and "
+          "guards allow (locked or boundary vertices, zero-area faces, the quality limits)\n",
+          (unsigned long long)r.target_faces);
+  }
   return 0;
 }
 

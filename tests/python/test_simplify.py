@@ -189,3 +189,33 @@ def test_compare_in_python_on_meshes_and_stores(tmp_path):
     assert original.n_faces() == 69451
     with pytest.raises(TypeError, match="Mesh or ChunkedMesh"):
         mp.compare(original, "bunny.obj")
+
+
+def test_a_run_that_cannot_reach_the_target_says_so(tmp_path):
+    # a grid whose points all lie on one line: every face has zero area, no collapse can keep
+    # the faces from flipping, so the run stops where it began, and says so
+    n = 12
+    path = str(tmp_path / "flat.ply")
+    with open(path, "w") as f:
+        f.write("ply\nformat ascii 1.0\nelement vertex %d\nproperty double x\nproperty double y\n"
+                "property double z\nelement face %d\nproperty list uchar int vertex_indices\n"
+                "end_header\n" % (n * n, 2 * (n - 1) ** 2))
+        for i in range(n):
+            for j in range(n):
+                f.write("%d 0 0\n" % (i + j))
+        for i in range(n - 1):
+            for j in range(n - 1):
+                a = i * n + j
+                f.write("3 %d %d %d\n3 %d %d %d\n" % (a, a + n, a + 1, a + 1, a + n, a + n + 1))
+    mesh = mp.load(path)
+    r = mp.MeshSimplification.simplify(mesh, ratio=0.1)
+    assert r["target_faces"] == 24 and r["faces_after"] == 242 and not r["target_met"]
+    if os.path.exists(BUNNY):
+        good = mp.MeshSimplification.simplify(mp.load(BUNNY), ratio=0.5)
+        assert good["target_met"] and good["target_faces"] == 34726  # (half of 69451, rounded)
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if exe:
+        p = subprocess.run([exe, "simplify", path, str(tmp_path / "o.ply"), "--ratio", "0.1"],
+                           capture_output=True, text=True)
+        assert p.returncode == 0, p.stderr
+        assert "stopped above the target of 24 faces" in p.stdout
