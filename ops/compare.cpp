@@ -343,6 +343,11 @@ class Seeds {
   size_t low_ = 0;
 };
 
+/// The sizes compare measures: squares of distances and areas stay far from overflow and
+/// underflow in doubles, and Embree's floats (positions relative to the centre) and their
+/// squares stay normal floats.
+constexpr double kMinSize = 1e-12, kMaxSize = 1e12;
+
 /// Seeds a surface climbs from, in all: spread over its chunks, 16 to 256 a chunk.
 constexpr size_t kSeedsPerSurface = 4096;
 
@@ -487,7 +492,18 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
   BBox all;
   for (auto& x : ta.bounds()) all.add(x);
   for (auto& x : tb.bounds()) all.add(x);
-  const Vec3 origin = all.empty() ? Vec3::Zero() : Vec3(0.5 * (all.min + all.max));
+  const Vec3 origin = all.empty() ? Vec3::Zero() : Vec3(0.5 * all.min + 0.5 * all.max);
+  // squared distances and areas are taken in doubles: sizes whose squares overflow or
+  // underflow would give infinite or zero distances, not an answer
+  if (!all.empty()) {
+    const double size = (all.max - all.min).cwiseAbs().maxCoeff();
+    if (!(size <= kMaxSize) || (size > 0 && size < kMinSize)) {
+      std::ostringstream m;
+      m << "compare: the meshes are " << size << " across; compare measures meshes from "
+        << kMinSize << " to " << kMaxSize << " across (scale them into that range)";
+      throw InvalidArgument(m.str());
+    }
+  }
   r.diagonal = all.diagonal();
   ta.set_origin(origin);
   tb.set_origin(origin);

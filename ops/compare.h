@@ -63,7 +63,9 @@ struct CompareResult {
 /// point-to-triangle distances found with Embree point queries (coordinates are taken
 /// relative to the centre of the meshes' bounding box, so georeferenced scans keep their
 /// precision in the float BVH).
-/// @throws InvalidArgument if a mesh has no faces
+/// @throws InvalidArgument if a mesh has no faces, or if the meshes together are less than
+///         1e-12 or more than 1e12 across (where squared distances or Embree's floats would
+///         underflow or overflow: scale them; anywhere from the origin is fine)
 CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
                              const CompareOptions& options = {});
 

@@ -93,6 +93,30 @@ TEST(Compare, APlaneAndItsOffsetAreThatFarApartEverywhere) {
   EXPECT_NEAR(r.diagonal, std::sqrt(2.0 + h * h), 1e-12);
 }
 
+TEST(Compare, ThePlaneAndItsOffsetAtAnyScaleAndFarFromTheOrigin) {
+  // the same figures relative to the size, from 2^-35 to 2^35 and 1e6 away from the origin
+  // (the queries run relative to the centre); beyond what doubles' squares and Embree's
+  // floats hold, an error naming the size instead of infinite or zero distances
+  for (const int e : {-35, 0, 35}) {
+    const double k = std::ldexp(1.0, e), h = 0.0125;
+    HalfedgeMesh a = grid(20, 1.0, 0.0), b = grid(7, 1.0, h);
+    for (HalfedgeMesh* m : {&a, &b})
+      for (Vec3& p : m->positions()) p = k * p + Vec3(1e6 * k, 0, 0);
+    CompareOptions co;
+    co.samples = 20000;
+    const CompareResult r =
+        compare_meshes(ChunkedMesh::from_mesh(a), ChunkedMesh::from_mesh(b), co);
+    EXPECT_NEAR(r.symmetric.max / k, h, 1e-6) << e;
+    EXPECT_NEAR(r.symmetric.mean / k, h, 1e-6) << e;
+  }
+  for (const double k : {1e-20, 1e20}) {
+    HalfedgeMesh a = grid(5, 1.0, 0.0);
+    for (Vec3& p : a.positions()) p *= k;
+    const ChunkedMesh view = ChunkedMesh::from_mesh(a);
+    EXPECT_THROW(compare_meshes(view, view), InvalidArgument) << k;
+  }
+}
+
 TEST(Compare, TheFiguresDoNotDependOnHowTheOtherSurfaceIsChunked) {
   // a bumpy sheet against a coarser, smaller bumpy sheet, the coarse one in memory and as a store
   // of many chunks: the samples on the fine one are the same, so must be every distance
