@@ -248,8 +248,9 @@ struct Accum {
   double max = -1, sum = 0, sum2 = 0;
   Vec3 max_at = Vec3::Zero();
   std::mutex mu;
-  /// `mx_at`: where `mx` was found. (Of equal maxima, the point first in x, y, z: the same
-  /// whatever order the chunks come in.)
+  /// `mx_at`: where `mx` was found (a chunk keeps the first of its equal maxima, in its own
+  /// order). Of chunks' equal maxima, the point first in x, y, z: the same whatever order the
+  /// chunks come in.
   void add(uint64_t k, uint64_t ek, double mx, const Vec3& mx_at, double s, double s2) {
     n += k;
     edge_n += ek;

@@ -68,7 +68,8 @@ struct SimplifyPass {
 /// What simplify() did.
 struct SimplifyResult {
   uint64_t faces_before = 0, faces_after = 0;
-  /// The faces aimed at (from n_faces, n_vertices or ratio; 1 for max_error alone). Above it
+  /// The faces aimed at (from n_faces, n_vertices or ratio; half the faces if none is set,
+  /// and the CLI's --max-error alone aims at 1). Above it
   /// by more than 1% means the run stopped early: at the error limit, or where no collapse
   /// the locks and guards allow was left (see target_met()).
   uint64_t target_faces = 0;

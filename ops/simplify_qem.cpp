@@ -362,11 +362,13 @@ class Engine {
           in_run = 0;
         }
       }
+      // (a locked vertex stays where it is to the bit, whatever frame the step went through)
+      const Vec3 p = locked_[st.v] ? P_[st.v] : st.p;
       if (greedy_) {
-        do_collapse(st.u, st.v, st.p);
+        do_collapse(st.u, st.v, p);
       } else {
         touched_[st.u] = touched_[st.v] = run;
-        faces_ -= collapse_batched(st.u, st.v, st.p);
+        faces_ -= collapse_batched(st.u, st.v, p);
         ++in_run;
       }
       ++out.collapses;
@@ -750,7 +752,7 @@ class Engine {
 
   /// Count a collapse done (and sample the error curve, and record the step).
   void note_collapse(Output& out, const Cand& c) {
-    if (record_) out.steps.push_back(Step{c.p, c.u, c.v, round_up(c.error)});
+    if (record_) out.steps.push_back(Step{c.p, c.u, c.v, c.error});
     ++out.collapses;
     out.max_error = std::max(out.max_error, c.error);
     if (record_ && ++since_sample_ >= sample_every_) {
@@ -1661,17 +1663,26 @@ class Normalizing {
  public:
   /// `input`: the caller's positions as they were on entry, if kept (else copied here, when
   /// moved).
-  Normalizing(std::vector<Vec3>& points, const std::vector<Vec3>* input, const Limits& limits)
+  Normalizing(std::vector<Vec3>& points, const std::vector<std::array<uint32_t, 3>>& triangles,
+              const std::vector<Vec3>* input, const Limits& limits)
       : points_(points), limits_(limits) {
+    // (of the vertices the triangles use: a stray point at the origin or far away, as scans
+    // have, must not set the frame)
+    std::vector<uint8_t> used(points.size(), 0);
+    for (const auto& t : triangles)
+      for (uint32_t v : t)
+        if (v < used.size()) used[v] = 1;
     BBox box;
-    for (const Vec3& x : points) box.add(x);
-    if (points.empty()) return;
+    for (size_t i = 0; i < points.size(); ++i)
+      if (used[i] && points[i].allFinite()) box.add(points[i]);
+    if (box.empty()) return;
     // (the largest extent and coordinate, not Euclidean norms: their squares would overflow
     // or underflow where this matters)
     const double size = (box.max - box.min).cwiseAbs().maxCoeff();
     const Vec3 c = 0.5 * box.min + 0.5 * box.max;
     if (c.cwiseAbs().maxCoeff() > size) c_ = c;
-    if (size > 0 && std::isfinite(size)) s_ = std::ldexp(1.0, -std::ilogb(size));
+    if (size >= std::numeric_limits<double>::min() && std::isfinite(size))
+      s_ = std::ldexp(1.0, -std::ilogb(size));
     if (c_ == Vec3::Zero() && s_ == 1) return;
     on_ = true;
     if (input && input->size() == points.size()) {
@@ -1681,9 +1692,8 @@ class Normalizing {
       keep_ = &copy_;
     }
     for (Vec3& x : points) x = (x - c_) * s_;
-    limits_.max_error *= s_;
-    limits_.edge_length *= s_;
-    limits_.hausdorff *= s_;
+    for (double* l : {&limits_.max_error, &limits_.edge_length, &limits_.hausdorff})
+      if (*l > 0) *l = std::max(*l * s_, std::numeric_limits<double>::denorm_min());  // (on)
   }
   /// The limits in the engine's frame.
   const Limits& limits() const { return limits_; }
@@ -1695,7 +1705,7 @@ class Normalizing {
     if (on_)
       for (Step& st : r) {
         st.p = (st.p - c_) * s_;
-        st.error = float(st.error * s_);
+        st.error *= s_;
       }
     return r;
   }
@@ -1710,7 +1720,7 @@ class Normalizing {
     for (double& e : out.curve.error) e /= s_;
     for (Step& st : out.steps) {
       st.p = st.p / s_ + c_;
-      st.error = float(st.error / s_);
+      st.error /= s_;
     }
   }
 
@@ -1770,7 +1780,7 @@ Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
                 const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
-  Normalizing rc(points, input, limits);
+  Normalizing rc(points, triangles, input, limits);
   Output out = simplify_here(points, triangles, locked, rc.limits(), record_curve, cancelled, input,
                              rc.frame());
   rc.restore(out);
@@ -1783,7 +1793,7 @@ Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& t
   for (const Step& s : steps)  // (before the caller's vectors are touched)
     if (s.u >= points.size() || s.v >= points.size())
       throw std::logic_error("qem::replay: the steps were recorded on another input");
-  Normalizing rc(points, input, limits);
+  Normalizing rc(points, triangles, input, limits);
   Output out =
       replay_here(points, triangles, locked, rc.limits(), rc.to_engine(steps), input, rc.frame());
   rc.restore(out);

@@ -36,7 +36,7 @@ struct Curve {
 struct Step {
   Vec3 p;
   uint32_t u = 0, v = 0;
-  float error = 0;  ///< the collapse's error, rounded up
+  double error = 0;  ///< the collapse's error (a double: the struct's size is the same)
 };
 
 struct Output {

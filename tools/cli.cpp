@@ -451,10 +451,14 @@ int cmd_simplify(int argc, char** argv) {
         "  pass %zu: %llu chunks, %llu -> %llu faces, error budget %.6g, %.2f s\n", i + 1,
         (unsigned long long)r.passes[i].chunks, (unsigned long long)r.passes[i].faces_before,
         (unsigned long long)r.passes[i].faces_after, r.passes[i].error_limit, r.passes[i].seconds);
-  if (!r.target_met()) {
-    if (o.max_error > 0 && r.max_error >= 0.5 * o.max_error)
-      std::printf("stopped above the target of %llu faces: at the error limit %.6g\n",
-                  (unsigned long long)r.target_faces, o.max_error);
+  // (--max-error alone aims at 1 face: the limit is the target then)
+  const bool error_only = o.max_error > 0 && o.n_faces == 1 && !a.options.count("faces");
+  if (!r.target_met() && !error_only) {
+    if (o.max_error > 0)
+      std::printf(
+          "stopped above the target of %llu faces: at the error limit %.6g (or where the "
+          "locks and guards allow no collapse)\n",
+          (unsigned long long)r.target_faces, o.max_error);
     else
       std::printf(
           "stopped above the target of %llu faces: no collapse is left that the locks and "

@@ -204,6 +204,9 @@ TEST(Simplify, AGeoreferencedScanSimplifiesAsWellAsOneAtTheOrigin) {
   at0.set_precision(Precision::Float64);
   HalfedgeMesh geo = at0;
   for (Vec3& p : geo.positions()) p += utm;
+  // (and a stray point at the origin, as scans have: no face uses it, it must not set the frame)
+  geo.add_vertex(Vec3::Zero());
+  at0.add_vertex(-utm);
   const ChunkedMesh in0 = ChunkedMesh::from_mesh(at0), in_geo = ChunkedMesh::from_mesh(geo);
   std::set<std::array<double, 3>> rim;  // the boundary, locked
   for (Vertex v : geo.vertices())
@@ -258,6 +261,15 @@ TEST(Simplify, AnyUnitGivesTheSameResult) {
     EXPECT_EQ(r.max_error, std::ldexp(r0.max_error, e));
     for (Vertex v : ref.vertices())
       ASSERT_EQ(m.position(v), std::ldexp(1.0, e) * ref.position(v)) << "2^" << e;
+  }
+  {  // a stray point far away (no face uses it) changes nothing
+    HalfedgeMesh m = base;
+    m.add_vertex(Vec3(1e30, 0, 0));
+    simplify(m, nullptr, o);
+    ASSERT_EQ(m.n_faces(), ref.n_faces());
+    for (Vertex v : ref.vertices()) ASSERT_EQ(m.position(v), ref.position(v));
+    ASSERT_EQ(m.n_vertices(), ref.n_vertices() + 1);  // (kept, as the last vertex)
+    EXPECT_EQ(m.position(m.vertex_handle(uint32_t(m.vertices_size() - 1))), Vec3(1e30, 0, 0));
   }
   for (const double k : {1e-200, 1e200}) {  // and not a power of two: near the target alike
     HalfedgeMesh m = base;
