@@ -141,7 +141,10 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
     }
   }
   HalfedgeMesh m(old.chunk_id());
-  m.set_precision(old.precision());  // (a scan in doubles is written back in doubles)
+  // (what the file said: a scan in doubles is written back in doubles; its comments, the
+  // material names its faces' "material" property indexes, the attributes' types)
+  m.set_precision(old.precision());
+  m.metadata() = old.metadata();
   m.reserve(old_of_new.size(), 3 * s.tris.size() / 2, s.tris.size());
   for (uint32_t o : old_of_new) m.add_vertex(s.points[o]);
   std::vector<uint64_t> offsets, indices;
@@ -352,11 +355,15 @@ const PropertyContainer& face_props(const HalfedgeMesh& m) {
   return m.face_property_container();
 }
 
-/// The precision positions are written back in: double if any member's file had doubles.
-Precision members_precision(const std::vector<const Chunk*>& ms) {
+/// What a merged chunk says of its file: the precision positions are written back in (double
+/// if any member's were), and the members' metadata (the same in every chunk of a store: its
+/// comments, material names, attribute types).
+void take_members_file_data(const std::vector<const Chunk*>& ms, HalfedgeMesh& m) {
+  Precision p = Precision::Float32;
   for (const Chunk* c : ms)
-    if (c->mesh.precision() == Precision::Float64) return Precision::Float64;
-  return Precision::Float32;
+    if (c->mesh.precision() == Precision::Float64) p = Precision::Float64;
+  m.set_precision(p);
+  if (!ms.empty()) m.metadata() = ms.front()->mesh.metadata();
 }
 
 /// Merge chunks [lo, hi) into chunk `id`: vertices united by global id, faces and vertex/face
@@ -365,7 +372,7 @@ Precision members_precision(const std::vector<const Chunk*>& ms) {
 Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo, uint32_t hi) {
   Chunk out(id);
   HalfedgeMesh& m = out.mesh;
-  m.set_precision(members_precision(ms));
+  take_members_file_data(ms, m);
   std::unordered_map<uint64_t, uint32_t> index;
   std::vector<std::pair<uint32_t, uint32_t>> vsrc;  // (member, local)
   std::vector<uint8_t> outside;
@@ -507,7 +514,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
       for (uint32_t v : s.tris[t]) used[v] = 1;
   Chunk out(id);
   HalfedgeMesh& m = out.mesh;
-  m.set_precision(members_precision(ms));
+  take_members_file_data(ms, m);
   std::vector<uint32_t> new_of_old(vsrc.size(), ~0u), old_of_new;
   for (uint32_t v = 0; v < vsrc.size(); ++v)
     if (used[v] || isolated[v]) {

@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
 #include <random>
 #include <set>
 
@@ -280,6 +281,58 @@ TEST(Simplify, AnyUnitGivesTheSameResult) {
     EXPECT_LT(r.max_error, 2.0 * k * r0.max_error);
     EXPECT_TRUE(m.check_topology().ok());
   }
+}
+
+TEST(Simplify, TheFilesMaterialsAndCommentsSurvive) {
+  // an OBJ with a material library and two materials, half the faces each: simplified in
+  // memory and as a store, written back, it still names them (the faces' "material" property
+  // indexes the names the file gave: dropping them lost every usemtl)
+  const std::string in = tmp("mat.obj");
+  {
+    std::ofstream f(in);
+    f << "# scanned by a test\nmtllib scan.mtl\n";
+    const int n = 30;
+    for (int j = 0; j <= n; ++j)
+      for (int i = 0; i <= n; ++i)
+        f << "v " << i / double(n) << " " << j / double(n) << " "
+          << 0.1 * std::sin(6.0 * i / n) * std::cos(5.0 * j / n) << "\n";
+    for (int j = 0; j < n; ++j) {
+      if (j == 0 || j == n / 2) f << "usemtl " << (j == 0 ? "bark" : "leaf") << "\n";
+      for (int i = 0; i < n; ++i) {
+        const int a = j * (n + 1) + i + 1;
+        f << "f " << a << " " << a + 1 << " " << a + n + 2 << "\nf " << a << " " << a + n + 2 << " "
+          << a + n + 1 << "\n";
+      }
+    }
+  }
+  auto check = [&](const std::string& out) {
+    std::ifstream f(out);
+    std::string line, all;
+    while (std::getline(f, line)) all += line + "\n";
+    EXPECT_NE(all.find("mtllib scan.mtl"), std::string::npos) << out;
+    EXPECT_NE(all.find("usemtl bark"), std::string::npos) << out;
+    EXPECT_NE(all.find("usemtl leaf"), std::string::npos) << out;
+    EXPECT_NE(all.find("scanned by a test"), std::string::npos) << out;
+  };
+  SimplifyOptions o;
+  o.ratio = 0.2;
+  HalfedgeMesh m = load_mesh(in).mesh;
+  simplify(m, nullptr, o);
+  const std::string out = tmp("mat_out.obj");
+  save_mesh(m, out);
+  check(out);
+  const std::string store = import_store(in, "mat.mps", 300);
+  {
+    ChunkedMesh cm = ChunkedMesh::open(store, 4 << 20);
+    ASSERT_GT(cm.n_chunks(), 3u);
+    simplify(cm, nullptr, o);
+    cm.commit();
+  }
+  const std::string out2 = tmp("mat_store.obj");
+  export_store(store, out2);
+  check(out2);
+  for (const std::string& f : {in, out, out2}) fs::remove(f);
+  fs::remove_all(store);
 }
 
 TEST(Simplify, AGeoreferencedStoreSimplifiesAsWellAsOneAtTheOrigin) {
