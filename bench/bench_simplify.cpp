@@ -13,7 +13,6 @@
 #include <meshoptimizer.h>
 
 #include <algorithm>
-#include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -21,28 +20,20 @@
 #include <string>
 #include <vector>
 
+#include "bench/simplify_bench.h"
 #include "ooc/chunked_mesh.h"
 #include "ooc/importer.h"
 #include "ooc/mesh_io.h"
-#include "ooc/ply_io.h"
 #include "ops/compare.h"
 #include "ops/simplify.h"
-#include "tools/synth.h"
 
 namespace fs = std::filesystem;
 using namespace meshpipe;
+using bench::median;
+using bench::now;
+using bench::row;
 
 namespace {
-
-double now() {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
-}
-
-uint64_t parse_count(const std::string& s) {
-  const char u = s.back();
-  const double m = u == 'M' ? 1e6 : u == 'k' || u == 'K' ? 1e3 : u == 'G' ? 1e9 : 1;
-  return uint64_t(std::stod(m == 1 ? s : s.substr(0, s.size() - 1)) * m);
-}
 
 HalfedgeMesh from_triangles(const std::vector<Vec3>& p, const std::vector<unsigned>& idx) {
   HalfedgeMesh m;
@@ -53,54 +44,18 @@ HalfedgeMesh from_triangles(const std::vector<Vec3>& p, const std::vector<unsign
   return m;
 }
 
-void row(const std::string& input, uint64_t faces, double ratio, const char* tool, double secs,
-         uint64_t out_faces, const CompareResult& c) {
-  const double D = c.diagonal > 0 ? c.diagonal : 1;
-  std::printf("%-10s %10llu %6.0f%% %-20s %8.3f %9.2f %10llu %9.4f%% %9.4f%%\n", input.c_str(),
-              (unsigned long long)faces, ratio * 100, tool, secs, faces / secs / 1e6,
-              (unsigned long long)out_faces, 100 * c.symmetric.max / D, 100 * c.symmetric.mean / D);
-  std::fflush(stdout);
-}
-
-/// The median of some times.
-double median(std::vector<double> t) {
-  std::sort(t.begin(), t.end());
-  return t[t.size() / 2];
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
   std::vector<std::string> sizes;
   for (int i = 1; i < argc; ++i) sizes.push_back(argv[i]);
   if (sizes.empty()) sizes = {"bunny", "1M", "4M", "16M"};
-  const std::string work = std::getenv("WORK") ? std::getenv("WORK") : "/tmp/meshpipe-bench";
-  fs::create_directories(work);
-  std::printf("%-10s %10s %7s %-20s %8s %9s %10s %10s %10s\n", "input", "faces", "target", "tool",
-              "time s", "Mfaces/s", "faces out", "max err", "mean err");
+  const std::string work = bench::work_dir();
+  bench::print_header();
   for (const std::string& size : sizes) {
-    std::string file;
-    if (size == "bunny") {
-      file = std::string(MESHPIPE_SHARED_DATA_DIR) + "/bunny.obj";
-      if (!fs::exists(file)) {
-        std::printf("%-10s (no %s)\n", "bunny", file.c_str());
-        continue;
-      }
-    } else {
-      const bool shuffle = size.back() == 's';
-      const std::string base = shuffle ? size.substr(0, size.size() - 1) : size;
-      const std::string base_file = work + "/synth_" + base + ".ply";
-      if (!fs::exists(base_file)) {
-        SynthOptions so;
-        so.faces = parse_count(base);
-        so.seed = 11;
-        PlyWriter w(base_file);
-        synthesize_scan(w, so);
-      }
-      file = work + "/synth_" + size + ".ply";
-      if (shuffle && !fs::exists(file))
-        save_mesh(shuffled_vertices(load_mesh(base_file).mesh, 5), file);
-    }
+    const std::optional<std::string> in_file = bench::input_file(size, work);
+    if (!in_file) continue;
+    const std::string& file = *in_file;
     const HalfedgeMesh original = load_mesh(file).mesh;
     const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);
     const uint64_t F = original.n_faces();
@@ -114,8 +69,7 @@ int main(int argc, char** argv) {
     const int runs = std::getenv("RUNS") ? std::max(1, std::atoi(std::getenv("RUNS")))
                      : F <= 5000000      ? 3
                                          : 1;
-    CompareOptions co;
-    co.samples = std::min<uint64_t>(2000000, 10 * F);
+    const CompareOptions co = bench::compare_options(F);
     const std::string store = work + "/simplify_" + size + ".mps";
     for (double ratio : {0.1, 0.01}) {
       const uint64_t target = uint64_t(F * ratio);
