@@ -77,6 +77,17 @@ HalfedgeMesh grid(int n, double size = 1.0) {
   return m;
 }
 
+/// grid(n) with a bump, so that collapses have a cost and placements move.
+HalfedgeMesh bumpy_grid(int n) {
+  HalfedgeMesh m = grid(n);
+  for (Vertex v : m.vertices()) {
+    Vec3 p = m.position(v);
+    p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
+    m.position(v) = p;
+  }
+  return m;
+}
+
 double area(const HalfedgeMesh& m) {
   double a = 0;
   for (Face f : m.faces()) {
@@ -174,13 +185,7 @@ TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
 }
 
 TEST(Simplify, LockedVerticesKeepTheirPositionsBitForBit) {
-  HalfedgeMesh m = grid(40);
-  // a bump so that collapses have a cost and placements move
-  for (Vertex v : m.vertices()) {
-    Vec3 p = m.position(v);
-    p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
-    m.position(v) = p;
-  }
+  HalfedgeMesh m = bumpy_grid(40);
   std::set<std::array<double, 3>> locked;
   const std::vector<uint8_t> movable = random_locks(m, 3, 2, locked);
   SimplifyOptions o;
@@ -243,12 +248,7 @@ TEST(Simplify, AnyUnitGivesTheSameResult) {
   // simplifies exactly as the same mesh at an ordinary size, scaled (the volume cost goes as
   // the sixth power of the size: at 1e-200 every cost underflowed and nothing collapsed, at
   // 1e200 they overflowed and the run stopped at half the faces).
-  HalfedgeMesh base = grid(40);
-  for (Vertex v : base.vertices()) {
-    Vec3 p = base.position(v);
-    p.z() = 0.1 * std::sin(6 * p.x()) * std::cos(5 * p.y());
-    base.position(v) = p;
-  }
+  const HalfedgeMesh base = bumpy_grid(40);
   SimplifyOptions o;
   o.ratio = 0.1;
   HalfedgeMesh ref = base;
