@@ -47,14 +47,50 @@ void check_options(const SimplifyOptions& o) {
       throw InvalidArgument("simplify: limits must be finite and >= 0 (0 = off)");
 }
 
-/// Target faces for `faces` faces and `vertices` vertices.
-uint64_t target_faces(const SimplifyOptions& o, uint64_t faces, uint64_t vertices) {
-  if (o.n_faces) return std::min(o.n_faces, faces);
-  if (o.n_vertices)
-    return vertices ? uint64_t(double(faces) * std::min(1.0, double(o.n_vertices) / vertices))
-                    : faces;
-  if (o.ratio > 0) return uint64_t(std::llround(double(faces) * o.ratio));
-  return faces / 2;
+/// What a run aims at: `faces` faces, or if `vertices` is set, that many vertices in all
+/// (those no face uses included: they are kept).
+struct Target {
+  uint64_t faces = 0, vertices = 0;
+};
+
+/// The target of the options for a mesh of `faces` faces and `vertices` vertices.
+Target target_of(const SimplifyOptions& o, uint64_t faces, uint64_t vertices) {
+  if (o.n_faces) return {std::min(o.n_faces, faces), 0};
+  if (o.n_vertices) return {0, std::min(o.n_vertices, vertices)};
+  if (o.ratio > 0) return {uint64_t(std::llround(double(faces) * o.ratio)), 0};
+  return {faces / 2, 0};
+}
+
+/// The faces that a vertex target comes to, about, from a mesh of `faces` faces and `vertices`
+/// vertices: each collapse removes one vertex and two faces (one on a boundary).
+uint64_t faces_for(const Target& t, uint64_t faces, uint64_t vertices) {
+  if (!t.vertices) return t.faces;
+  if (vertices <= t.vertices) return faces;
+  const uint64_t drop = 2 * (vertices - t.vertices);
+  return faces > drop ? faces - drop : 0;
+}
+
+/// A vertex target must leave room for the surface: more than the vertices no face uses.
+void check_room(const Target& t, uint64_t unreferenced, uint64_t vertices) {
+  if (t.vertices && t.vertices < vertices && t.vertices <= unreferenced)
+    throw InvalidArgument("simplify: n_vertices " + std::to_string(t.vertices) +
+                          " leaves no vertex for the surface: " + std::to_string(unreferenced) +
+                          " vertices are used by no face (they are kept and counted; delete "
+                          "them first, or ask for more)");
+}
+
+/// The engine's target, for a mesh with `unreferenced` vertices no face uses.
+void aim(qem::Limits& L, const Target& t, uint64_t unreferenced) {
+  L.target_faces = t.vertices ? 0 : t.faces;
+  L.target_vertices =
+      t.vertices ? std::max<uint64_t>(1, t.vertices - std::min(t.vertices, unreferenced)) : 0;
+}
+
+/// Vertices of `m` no face uses.
+uint64_t unreferenced_vertices(const HalfedgeMesh& m) {
+  uint64_t n = 0;
+  for (Vertex v : m.vertices()) n += m.is_isolated(v);
+  return n;
 }
 
 qem::Limits limits_of(const SimplifyOptions& o) {
@@ -192,20 +228,25 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
     if (opt.lock_boundary && mesh.is_boundary(v)) locked[v.idx()] = 1;
   }
   qem::Limits L = limits_of(opt);
-  L.target_faces = target_faces(opt, s.tris.size(), mesh.n_vertices());
+  const Target want = target_of(opt, s.tris.size(), mesh.n_vertices());
+  const uint64_t unreferenced = want.vertices ? unreferenced_vertices(mesh) : 0;
+  check_room(want, unreferenced, mesh.n_vertices());
+  aim(L, want, unreferenced);
   res.target_faces = L.target_faces;
+  res.target_vertices = want.vertices;
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   bool cancelled = false;
   const uint64_t start_faces = s.tris.size();
+  const uint64_t goal_faces = faces_for(want, start_faces, mesh.n_vertices());
   uint64_t polls = 0;
   qem::Output out = qem::simplify(
       s.points, s.tris, locked, L, false,
       [&] {
         if (!opt.progress) return false;
         (void)++polls;
-        cancelled = !opt.progress(
-            0.9 * std::min(1.0, double(polls * 4096) /
-                                    std::max<double>(1, start_faces - L.target_faces)));
+        cancelled =
+            !opt.progress(0.9 * std::min(1.0, double(polls * 4096) /
+                                                  std::max<double>(1, start_faces - goal_faces)));
         return cancelled;
       },
       &mesh.positions());
@@ -266,13 +307,13 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
 /// (for its curve and steps when `record`) and, if `apply`, replaces the chunk's mesh.
 /// `replay`: the steps of a recorded run on this chunk as it is, redone instead of a new run.
 qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
-                           uint64_t target, double max_error, bool record, bool apply,
+                           const Target& target, double max_error, bool record, bool apply,
                            const std::vector<qem::Step>* replay = nullptr) {
   std::vector<uint8_t> seam;
   std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
   Soup s = soup_of(ch.mesh);
   qem::Limits L = limits_of(opt);
-  L.target_faces = target;
+  aim(L, target, target.vertices ? unreferenced_vertices(ch.mesh) : 0);
   L.max_error = max_error;
   if (!apply) L.fit_iterations = 0;  // an error curve only
   qem::Output out =
@@ -433,7 +474,7 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
 /// only the result built as a mesh. Vertex and face properties come from the first copy and
 /// the source face; user locks from the temporary lock property.
 Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const SimplifyOptions& opt,
-                      uint64_t goal, SimplifyResult& res) {
+                      const Target& goal, SimplifyResult& res) {
   struct Ref {
     uint64_t g;
     uint32_t k, l;
@@ -502,7 +543,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     }
   });
   qem::Limits L = limits_of(opt);
-  L.target_faces = goal;
+  aim(L, goal, uint64_t(std::count(isolated.begin(), isolated.end(), uint8_t(1))));
   L.lock_boundary = opt.lock_boundary;
   qem::Output o = qem::simplify(s.points, s.tris, locked, L, false);
   res.collapses += o.collapses;
@@ -609,9 +650,12 @@ constexpr uint32_t kCurveChunks = 64, kCurveSample = 16;
 /// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
 /// `final_aim`: the pass aims at the run's goal (else at a stop on the way, which a later pass
 /// trims exactly: a sample of curves is enough).
+/// `aim.faces`: the faces the pass aims at; `aim.vertices`, if set: the vertex target, used
+/// when there is one chunk (it is the whole mesh then).
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
-                        uint64_t goal, bool final_aim, SimplifyResult& res,
+                        const Target& aim_at, bool final_aim, SimplifyResult& res,
                         const ProgressFn& progress) {
+  const uint64_t goal = aim_at.faces;
   const auto pt = Clock::now();
   SimplifyPass pass;
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
@@ -620,7 +664,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   if (L == 1) {  // one chunk, no seams: straight to the goal
     mesh.for_each_chunk_mut(
         [&](Chunk& ch) {
-          qem::Output o = simplify_chunk(ch, movable, opt, goal, opt.max_error, false, true);
+          qem::Output o = simplify_chunk(ch, movable, opt, aim_at, opt.max_error, false, true);
           res.collapses += o.collapses;
           res.max_error = std::max(res.max_error, o.max_error);
         },
@@ -659,7 +703,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
     before[c] = copy.mesh.n_faces();
     sample_faces += before[c];
     const uint64_t floor = uint64_t(double(before[c]) * frac / 8);
-    qem::Output o = simplify_chunk(copy, movable, opt, floor, opt.max_error, true, false);
+    qem::Output o = simplify_chunk(copy, movable, opt, {floor, 0}, opt.max_error, true, false);
     curves[c] = std::move(o.curve);
     if (keep_steps) steps[c] = std::move(o.steps);
   });
@@ -724,7 +768,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
         const uint64_t target =
             sampled ? uint64_t(double(ch.mesh.n_faces()) * frac / 8) : keep[ch.id];
         std::vector<qem::Step> st = std::move(steps[ch.id]);
-        qem::Output o = simplify_chunk(ch, movable, opt, target, limit, false, true,
+        qem::Output o = simplify_chunk(ch, movable, opt, {target, 0}, limit, false, true,
                                        st.empty() ? nullptr : &st);
         collapses += o.collapses;
         std::lock_guard<std::mutex> l(mu);
@@ -756,8 +800,17 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   SimplifyResult res;
   res.faces_before = mesh.n_faces();
   res.vertices_before = mesh.n_vertices();
-  const uint64_t goal = target_faces(opt, res.faces_before, res.vertices_before);
-  res.target_faces = goal;
+  const Target want = target_of(opt, res.faces_before, res.vertices_before);
+  res.target_faces = want.faces;
+  res.target_vertices = want.vertices;
+  if (want.vertices && want.vertices < res.vertices_before) {  // (one read of the chunks)
+    std::atomic<uint64_t> unreferenced{0};
+    mesh.for_each_chunk([&](const Chunk& ch) { unreferenced += unreferenced_vertices(ch.mesh); });
+    check_room(want, unreferenced, res.vertices_before);
+  }
+  // the faces aimed at: for a vertex target, from the counts as they are (each pass aims
+  // again; the last, on one chunk, aims at the vertices themselves)
+  auto goal_now = [&] { return faces_for(want, mesh.n_faces(), mesh.n_vertices()); };
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
   // goal is met within 1% or one chunk is left (or a pass gains nothing).
@@ -792,7 +845,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       mesh.regroup(
           {0, n},
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
-            return simplify_merged(ms, g, opt, goal, res);
+            return simplify_merged(ms, g, opt, want, res);
           },
           tree, p);
       rematch(mesh);
@@ -819,13 +872,16 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     // If twice the goal fits as one chunk, the chunks stop there: the last half of the
     // collapses, which decide the largest error, are made with no seams in the way.
     // (with room to spare: what the seam locks keep must fit too)
+    const uint64_t goal = goal_now();
     uint64_t pass_goal = goal;
     if (aim_double && mesh.n_chunks() > 1 && fits(3 * goal) && mesh.n_faces() > 2 * goal)
       pass_goal = 2 * goal;
-    SimplifyPass ps = chunk_pass(mesh, sel, opt, pass_goal, pass_goal == goal, res, p);
+    SimplifyPass ps = chunk_pass(mesh, sel, opt, {pass_goal, pass_goal == goal ? want.vertices : 0},
+                                 pass_goal == goal, res, p);
     res.passes.push_back(ps);
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
-    const bool met = double(mesh.n_faces()) <= 1.01 * double(goal);
+    const bool met = want.vertices ? double(mesh.n_vertices()) <= 1.01 * double(want.vertices)
+                                   : double(mesh.n_faces()) <= 1.01 * double(goal);
     if (met || mesh.n_chunks() <= 1) break;
     if (pass > 0 && ps.faces_after >= ps.faces_before) {
       if (pass_goal == goal) break;  // nothing more to gain

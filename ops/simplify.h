@@ -29,7 +29,9 @@ enum class SimplifyCost {
 /// with none set, half the faces. Every guard is off at 0 (the paper's defaults).
 struct SimplifyOptions {
   uint64_t n_faces = 0;         ///< target number of faces
-  uint64_t n_vertices = 0;      ///< target number of vertices (the paper's parameter)
+  uint64_t n_vertices = 0;      ///< target number of vertices (the paper's parameter): of the
+                                ///< whole result, vertices no face uses included (they are
+                                ///< kept; there must be fewer of them than this)
   double ratio = 0;             ///< target faces as a fraction of the input's, in (0, 1]
   double max_error = 0;         ///< stop before a collapse whose error (a distance, see result)
                                 ///< exceeds this; 0 = no limit
@@ -68,13 +70,20 @@ struct SimplifyPass {
 /// What simplify() did.
 struct SimplifyResult {
   uint64_t faces_before = 0, faces_after = 0;
-  /// The faces aimed at (from n_faces, n_vertices or ratio; half the faces if none is set,
-  /// and the CLI's --max-error alone aims at 1). Above it
-  /// by more than 1% means the run stopped early: at the error limit, or where no collapse
-  /// the locks and guards allow was left (see target_met()).
+  /// The faces aimed at (from n_faces or ratio; half the faces if no target is set, and the
+  /// CLI's --max-error alone aims at 1); 0 when the target is a vertex count. Above it by
+  /// more than 1% means the run stopped early: at the error limit, or where no collapse the
+  /// locks and guards allow was left (see target_met()).
   uint64_t target_faces = 0;
-  /// faces_after is within 1% (and two faces) of target_faces.
-  bool target_met() const { return faces_after <= target_faces + target_faces / 100 + 2; }
+  /// The vertices aimed at (n_vertices, when it is the target; else 0). They count every
+  /// vertex of the result, those no face uses too (a scan's stray points, which are kept).
+  uint64_t target_vertices = 0;
+  /// faces_after (or vertices_after, for a vertex target) is within 1% (and two) of the
+  /// target.
+  bool target_met() const {
+    return target_vertices ? vertices_after <= target_vertices + target_vertices / 100 + 2
+                           : faces_after <= target_faces + target_faces / 100 + 2;
+  }
   uint64_t vertices_before = 0, vertices_after = 0;
   uint64_t collapses = 0;
   /// Largest error of a collapse done: the root mean square distance from the new vertex to

@@ -291,6 +291,7 @@ class Engine {
       used0_.assign(vert_alive_.begin(), vert_alive_.end());
     }
     faces_ = nt_;
+    for (size_t v = 0; v < nv_; ++v) verts_ += vert_alive_[v];
     classify_edges();
     if (L_.lock_boundary)
       for (size_t v = 0; v < nv_; ++v)
@@ -320,11 +321,16 @@ class Engine {
         nt_ >= kBatchMinTriangles && L_.hausdorff == 0 && L_.normal_deviation_deg == 0;
     bool go_on = true;
     if (batch) {
-      const uint64_t stop = L_.target_faces + std::min<uint64_t>(L_.target_faces, kGreedyTailFaces);
+      // (a collapse removes one vertex and about two faces: the tail is as long either way)
+      const Goal stop =
+          L_.target_vertices
+              ? Goal{0, L_.target_vertices +
+                            std::min<uint64_t>(L_.target_vertices, kGreedyTailFaces / 2)}
+              : Goal{L_.target_faces + std::min<uint64_t>(L_.target_faces, kGreedyTailFaces), 0};
       make_parts();
       go_on = run_batched(out, stop, cancelled);
     }
-    if (go_on && faces_ > L_.target_faces) {
+    if (go_on && above(target())) {
       if (last_pass_ > 0) {  // the batches' candidates, made exact, seed the queue
         build_lists();
         refresh_candidates(last_pass_ + 1);
@@ -350,7 +356,7 @@ class Engine {
     uint64_t in_run = 0;
     const uint64_t short_run = std::max<uint64_t>(64, nt_ / 256);
     for (const Step& st : steps) {
-      if (faces_ <= L_.target_faces || (L_.max_error > 0 && st.error > L_.max_error)) break;
+      if (!above(target()) || (L_.max_error > 0 && st.error > L_.max_error)) break;
       if (st.u >= nv_ || st.v >= nv_ || st.u == st.v || !vert_alive_[st.u] || !vert_alive_[st.v])
         throw std::logic_error("qem::replay: the steps were recorded on another input");
       if (!greedy_ && (touched_[st.u] == run || touched_[st.v] == run)) {
@@ -369,6 +375,7 @@ class Engine {
       } else {
         touched_[st.u] = touched_[st.v] = run;
         faces_ -= collapse_batched(st.u, st.v, p);
+        --verts_;
         ++in_run;
       }
       ++out.collapses;
@@ -379,6 +386,24 @@ class Engine {
   }
 
  private:
+  /// Where a run stops: at or below `faces` faces, or if `vertices` is set, at or below that
+  /// many live vertices (each collapse removes one).
+  struct Goal {
+    uint64_t faces = 0, vertices = 0;
+  };
+  Goal target() const { return {L_.target_faces, L_.target_vertices}; }
+  bool above(const Goal& g) const { return g.vertices ? verts_ > g.vertices : faces_ > g.faces; }
+  /// Collapses that cannot pass `g`, whatever they remove (at most two faces each).
+  uint64_t safe_collapses(const Goal& g) const {
+    if (!above(g)) return 0;
+    return g.vertices ? verts_ - g.vertices : (faces_ - g.faces) / 2;
+  }
+  /// About the collapses it takes to reach `g`.
+  uint64_t goal_collapses(const Goal& g) const {
+    if (!above(g)) return 0;
+    return g.vertices ? verts_ - g.vertices : (faces_ - g.faces + 1) / 2;
+  }
+
   /// The best collapse of an edge: u goes, v stays at p.
   struct Cand {
     double cost = 0, error = 0;
@@ -839,10 +864,10 @@ class Engine {
   /// earlier collapse of the pass touched (their costs are stale: the next pass has them). The
   /// checks run on the live mesh, so every collapse is as valid as a greedy one; only the
   /// order differs, within a pass. Returns false if stopped (error limit or cancelled).
-  bool run_batched(Output& out, uint64_t stop_faces, const std::function<bool()>& cancelled) {
+  bool run_batched(Output& out, const Goal& stop, const std::function<bool()>& cancelled) {
     std::vector<uint32_t> hist;
     HugeVector<BItem> order;
-    for (uint32_t pass = 1; faces_ > stop_faces; ++pass) {
+    for (uint32_t pass = 1; above(stop); ++pass) {
       if (cancelled && cancelled()) {
         cancelled_ = true;
         return false;
@@ -855,9 +880,8 @@ class Engine {
       for (const auto& b : blocks) n += b.size();
       if (n == 0) return true;
       // the cheapest: at most a fraction of the candidates, at most what the goal needs
-      const uint64_t goal_collapses = (faces_ - stop_faces + 1) / 2;
-      const size_t k =
-          std::max<size_t>(1, std::min<size_t>(goal_collapses, size_t(kBatchFraction * double(n))));
+      const size_t k = std::max<size_t>(
+          1, std::min<size_t>(goal_collapses(stop), size_t(kBatchFraction * double(n))));
       constexpr size_t kBuckets = BucketQueue<Item>::kPerOctave * BucketQueue<Item>::kOctaves + 1;
       // a counting sort of the buckets up to `last` (stable: deterministic), in parallel over
       // groups of consecutive blocks: each group's histogram, then where each group starts in
@@ -891,12 +915,10 @@ class Engine {
           for (const BItem& it : blocks[b])
             if (it.bucket <= last) order[at[it.bucket]++] = it;
       });
-      // At most what cannot overshoot the stop (a collapse removes at most two faces), and up
-      // to the first over the error limit: the pass then does not depend on the order the
-      // parts are applied in.
+      // At most what cannot overshoot the stop, and up to the first over the error limit: the
+      // pass then does not depend on the order the parts are applied in.
       bool stop_after = false;
-      order.resize(
-          std::min<size_t>(order.size(), std::max<uint64_t>(1, (faces_ - stop_faces) / 2)));
+      order.resize(std::min<size_t>(order.size(), std::max<uint64_t>(1, safe_collapses(stop))));
       if (L_.max_error > 0)
         for (size_t i = 0; i < order.size(); ++i)
           if (order[i].error > L_.max_error) {
@@ -1032,6 +1054,7 @@ class Engine {
       for (const auto& d : done)
         for (auto [i, r] : d) {
           faces_ -= r;
+          --verts_;
           out.max_error = std::max<double>(out.max_error, order[i].error);
         }
       for (const auto& d : done) n += d.size();
@@ -1044,6 +1067,7 @@ class Engine {
     all.insert(all.end(), done[parts_].begin(), done[parts_].end());
     for (auto [i, r] : all) {
       faces_ -= r;
+      --verts_;
       Cand c;
       c.error = order[i].error;
       // the one of the two that is gone went into the other, which stays where the collapse
@@ -1108,7 +1132,7 @@ class Engine {
       }
     }
     uint64_t since_poll = 0;
-    while (!heap_.empty() && faces_ > L_.target_faces) {
+    while (!heap_.empty() && above(target())) {
       if (cancelled && ++since_poll >= 4096) {
         since_poll = 0;
         if (cancelled()) {
@@ -1406,6 +1430,7 @@ class Engine {
     }
     if (gslot_[u] != 0) std::vector<uint32_t>().swap(vtris_[gslot_[u]]);
     absorb(u, v, p);
+    --verts_;
     // drop dead triangles from v's list; update cones and samples of the faces around v
     auto& vt = lv;
     vt.erase(std::remove_if(vt.begin(), vt.end(), [&](uint32_t t) { return !tri_alive_[t]; }),
@@ -1478,6 +1503,7 @@ class Engine {
   std::vector<std::vector<Vec3>> samples_;
   BucketQueue<Item> heap_;
   uint64_t faces_ = 0;
+  uint64_t verts_ = 0;  // live vertices (with a live triangle)
   std::vector<uint32_t> nbr_;
   std::vector<std::pair<uint32_t, std::array<Vec3, 3>>> new_faces_;
   std::vector<Vec3> pts_;

@@ -14,7 +14,10 @@ namespace meshpipe::qem {
 /// Guards and limits of one run (see SimplifyOptions for their meaning).
 struct Limits {
   uint64_t target_faces = 0;  ///< stop at or below this many faces
-  double max_error = 0;       ///< 0 = none
+  /// If set: stop at or below this many vertices used by a triangle instead (target_faces is
+  /// then not used)
+  uint64_t target_vertices = 0;
+  double max_error = 0;  ///< 0 = none
   double aspect_ratio = 0, edge_length = 0, normal_deviation_deg = 0, hausdorff = 0;
   unsigned max_valence = 0;
   unsigned fit_iterations = 0;  ///< rounds of fitting the free vertices to the input at the end
@@ -67,9 +70,9 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
 
 /// Redo the first collapses of a recorded run (`steps` of simplify() with record_curve) on
 /// the same input it was given (points, triangles and locks as they were): up to
-/// `limits.target_faces` faces, or to the first step over `limits.max_error` (if set); then
-/// the fitting, as `limits` says. A run to a deep floor, recorded, then redone to the target
-/// costs about one run where two runs would be needed.
+/// `limits.target_faces` faces (or `target_vertices` vertices), or to the first step over
+/// `limits.max_error` (if set); then the fitting, as `limits` says. A run to a deep floor,
+/// recorded, then redone to the target costs about one run where two runs would be needed.
 /// @param input  as for simplify()
 Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
               const std::vector<uint8_t>& locked, const Limits& limits,

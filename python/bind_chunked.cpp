@@ -994,6 +994,7 @@ py::dict simplify_result(const SimplifyResult& r) {
   d["faces_before"] = r.faces_before;
   d["faces_after"] = r.faces_after;
   d["target_faces"] = r.target_faces;
+  d["target_vertices"] = r.target_vertices;
   d["target_met"] = r.target_met();
   d["vertices_before"] = r.vertices_before;
   d["vertices_after"] = r.vertices_after;

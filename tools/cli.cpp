@@ -64,7 +64,8 @@ const char* kUsage =
     "      big for SIZE goes through a temporary store in DIR, default beside OUT); --fit N\n"
     "      rounds of fitting the vertices to the input at the end (default 2, 0 = off);\n"
     "      --cost: the memoryless volume cost (default, lowest mean error) or the input's\n"
-    "      quadrics alone (faster); says so if it stops above the target (the error\n"
+    "      quadrics alone (faster); --vertices counts every vertex of the result, those\n"
+    "      no face uses too (kept); says so if it stops above the target (the error\n"
     "      limit, or no collapse the locks and guards allow)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
     "      Metro-style symmetric surface distance between two files or stores: max\n"
@@ -456,16 +457,19 @@ int cmd_simplify(int argc, char** argv) {
   // (--max-error alone aims at 1 face: the limit is the target then)
   const bool error_only = o.max_error > 0 && o.n_faces == 1 && !a.options.count("faces");
   if (!r.target_met() && !error_only) {
+    const bool by_vertices = r.target_vertices > 0;
+    const unsigned long long target = by_vertices ? r.target_vertices : r.target_faces;
+    const char* what = by_vertices ? "vertices" : "faces";
     if (o.max_error > 0)
       std::printf(
-          "stopped above the target of %llu faces: at the error limit %.6g (or where the "
+          "stopped above the target of %llu %s: at the error limit %.6g (or where the "
           "locks and guards allow no collapse)\n",
-          (unsigned long long)r.target_faces, o.max_error);
+          target, what, o.max_error);
     else
       std::printf(
-          "stopped above the target of %llu faces: no collapse is left that the locks and "
+          "stopped above the target of %llu %s: no collapse is left that the locks and "
           "guards allow (locked or boundary vertices, zero-area faces, the quality limits)\n",
-          (unsigned long long)r.target_faces);
+          target, what);
   }
   return 0;
 }

@@ -486,6 +486,63 @@ TEST(Simplify, AStoreOfManyChunksMeetsTheTargetWithEitherCost) {
   fs::remove(ply);
 }
 
+TEST(Simplify, AVertexTargetCountsEveryVertexAndIsMet) {
+  // a scan with holes, whose vertices inside the holes stay unreferenced (as in real scans):
+  // n_vertices counts them (they are kept), in memory exactly, on a store within 1%
+  SynthOptions so;
+  so.faces = 60000;
+  so.seed = 4;
+  HalfedgeMesh scan;
+  {
+    MeshBuilder b(scan);
+    synthesize_scan(b, so);
+  }
+  auto unreferenced = [](const HalfedgeMesh& m) {
+    uint64_t n = 0;
+    for (Vertex v : m.vertices()) n += m.is_isolated(v);
+    return n;
+  };
+  const uint64_t stray = unreferenced(scan);
+  ASSERT_GT(stray, 100u);
+  for (bool lock : {false, true}) {
+    HalfedgeMesh m = scan;
+    SimplifyOptions o;
+    o.n_vertices = 3000;
+    o.lock_boundary = lock;
+    const SimplifyResult r = simplify(m, nullptr, o);
+    EXPECT_EQ(m.n_vertices(), 3000u) << lock;
+    EXPECT_EQ(r.vertices_after, 3000u);
+    EXPECT_EQ(r.target_vertices, 3000u);
+    EXPECT_EQ(r.target_faces, 0u);
+    EXPECT_TRUE(r.target_met());
+    EXPECT_EQ(unreferenced(m), stray);
+    EXPECT_TRUE(m.check_topology().ok());
+  }
+  {  // fewer than the stray points: refused, the mesh unchanged
+    HalfedgeMesh m = scan;
+    SimplifyOptions o;
+    o.n_vertices = stray;
+    EXPECT_THROW(simplify(m, nullptr, o), InvalidArgument);
+    EXPECT_EQ(m.n_faces(), scan.n_faces());
+  }
+  const std::string ply = tmp("vtarget.ply");
+  save_mesh(scan, ply);
+  for (uint64_t target : {uint64_t(3000), uint64_t(12000)}) {
+    const std::string store = import_store(ply, "vtarget.mps", 1500);
+    ChunkedMesh cm = ChunkedMesh::open(store, 4 << 20);  // (not all of it as one chunk)
+    ASSERT_GT(cm.n_chunks(), 16u);
+    SimplifyOptions o;
+    o.n_vertices = target;
+    const SimplifyResult r = simplify(cm, nullptr, o);
+    EXPECT_NEAR(double(cm.n_vertices()), double(target), 0.01 * target) << target;
+    EXPECT_TRUE(r.target_met()) << target;
+    EXPECT_EQ(r.vertices_after, cm.n_vertices());
+    cm.for_each_chunk([](const Chunk& c) { ASSERT_TRUE(c.mesh.check_topology().ok()); });
+    fs::remove_all(store);
+  }
+  fs::remove(ply);
+}
+
 TEST(Simplify, ClosedStaysClosedInMemoryAndInChunks) {
   SynthOptions so;
   so.faces = 40000;
