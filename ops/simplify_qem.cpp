@@ -1312,7 +1312,19 @@ class Engine {
       }
     }
     if (common != shared) return false;  // would pinch the surface (link condition)
-    if (boundary_[u] && boundary_[v] && shared != 1) return false;
+    if (boundary_[u] && boundary_[v]) {
+      if (shared != 1) return false;
+      // (the link condition with the boundary's virtual vertex:) the edge's triangle with its
+      // other two edges on a boundary too is all that is left of its component, or hangs by its
+      // corners: collapsing the edge would remove it (a closed component keeps a tetrahedron)
+      for (uint32_t t : tris_of(u))
+        if (tri_alive_[t] && has(t, v)) {
+          const auto& x = T_[t];
+          const uint32_t w = x[0] != u && x[0] != v ? x[0] : x[1] != u && x[1] != v ? x[1] : x[2];
+          if (is_boundary_edge(u, w) && is_boundary_edge(v, w)) return false;
+          break;
+        }
+    }
     if (L_.max_valence) {
       // valence of v after: neighbours of both, minus u and v, minus merged duplicates
       const size_t val = n_u + n_v - common - 2;

@@ -19,6 +19,7 @@
 #include "ooc/ply_io.h"
 #include "ooc/store.h"
 #include "ops/compare.h"
+#include "ops/components.h"
 #include "ops/select.h"
 #include "ops/simplify.h"
 #include "ops/simplify_qem.h"
@@ -166,6 +167,58 @@ TEST(Simplify, NoCollapseFoldsTheSurface) {
     const HalfedgeMesh m = simplified_bunny(o);
     EXPECT_TRUE(m.check_topology().ok());
     EXPECT_EQ(folds(m, -0.9), 0u) << ratio;
+  }
+}
+
+TEST(Simplify, NoComponentVanishes) {
+  // a scan's small pieces beside a surface: lone triangles, strips, a closed tetrahedron.
+  // Simplified as far as it goes (in memory, greedy and in batched passes, and as a store),
+  // every piece keeps at least a triangle: a collapse whose triangle has all three edges on
+  // a boundary would remove the piece (lone triangles used to vanish, with their vertices)
+  for (int n : {12, 120}) {  // (120: enough faces for the batched passes)
+    HalfedgeMesh m = bumpy_grid(n);
+    const double far = 10.0;
+    auto v = [&](double x, double y, double z) { return m.add_vertex(Vec3(far + x, y, z)); };
+    for (int i = 0; i < 5; ++i) {  // lone triangles
+      const double y = 2.0 * i;
+      m.add_triangle(v(0, y, 0), v(1, y, 0), v(0, y + 1, 0));
+    }
+    for (int i = 0; i < 3; ++i) {  // strips of four triangles
+      const double x = 3.0 + 2.0 * i;
+      Vertex a[5], b[5];
+      for (int k = 0; k < 5; ++k) a[k] = v(x, k, 0), b[k] = v(x + 1, k, 0.1 * k);
+      for (int k = 0; k < 4; ++k) {
+        m.add_triangle(a[k], b[k], b[k + 1]);
+        m.add_triangle(a[k], b[k + 1], a[k + 1]);
+      }
+    }
+    {  // a closed tetrahedron
+      const Vertex a = v(20, 0, 0), b = v(21, 0, 0), c = v(20, 1, 0), d = v(20, 0, 1);
+      m.add_triangle(a, c, b);
+      m.add_triangle(a, b, d);
+      m.add_triangle(b, c, d);
+      m.add_triangle(a, d, c);
+    }
+    const uint64_t pieces = connected_components(ChunkedMesh::from_mesh(m)).n_components;
+    ASSERT_EQ(pieces, 10u);
+    HalfedgeMesh s = m;
+    SimplifyOptions o;
+    o.n_faces = 1;
+    simplify(s, nullptr, o);
+    EXPECT_TRUE(s.check_topology().ok());
+    EXPECT_EQ(connected_components(ChunkedMesh::from_mesh(s)).n_components, pieces) << n;
+    EXPECT_GE(s.n_faces(), 5u + 3u + 4u + 1u) << n;
+    if (n == 120) {
+      const std::string ply = tmp("pieces.ply");
+      save_mesh(m, ply);
+      const std::string store = import_store(ply, "pieces.mps", 2000);
+      ChunkedMesh cm = ChunkedMesh::open(store, 1 << 20);
+      ASSERT_GT(cm.n_chunks(), 4u);
+      simplify(cm, nullptr, o);
+      EXPECT_EQ(connected_components(cm).n_components, pieces);
+      fs::remove_all(store);
+      fs::remove(ply);
+    }
   }
 }
 
