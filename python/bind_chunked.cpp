@@ -1144,14 +1144,15 @@ void bind_simplification(py::module_& m) {
       "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume')\n"
       "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
       "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
-      "ratio (default half the faces); max_error stops earlier. Guards (0 = off): aspect ratio\n"
+      "ratio (default half the faces); max_error stops earlier. n_vertices counts every vertex\n"
+      "of the result, those no face uses too (they are kept). Guards (0 = off): aspect ratio\n"
       "(1 = equilateral), longest new edge, vertex valence, normal deviation in degrees,\n"
       "Hausdorff distance to the original vertices. fit_iterations: rounds of moving the free\n"
       "vertices to fit the input surface at the end (0 = off; not with the guards).\n"
       "cost: 'volume' (Lindstrom-Turk's memoryless volume cost with a share of the input's\n"
       "quadrics: the lowest mean error) or 'quadric' (Garland-Heckbert alone: faster).\n"
-      "Returns faces/vertices before and after,\n"
-      "the largest collapse error, time and per-pass figures.");
+      "Returns faces/vertices before and after, target_faces / target_vertices and\n"
+      "target_met, the largest collapse error, time and per-pass figures.");
 }
 
 }  // namespace
