@@ -248,6 +248,9 @@ constexpr size_t kPartMinVertices = 50000;
 /// A batched pass considers at most this fraction of its candidates (cheapest first).
 constexpr double kBatchFraction = 0.5;
 
+/// The second partition's cells start this fraction of a cell before the box.
+constexpr double kCellShift = 0.5;
+
 /// Batched passes: how many candidates ahead of the one being tried its data is fetched.
 constexpr size_t kPrefetchAhead = 8;
 
@@ -969,15 +972,37 @@ class Engine {
         };
     split(0, ids.size(), levels, 0);
     parts_ = 1u << levels;
+    // The second partition: square cells over the box's two longest axes, about as many as
+    // the parts, their corner off the box's (the kd parts' borders are medians: the two sets
+    // of borders cross, they do not run along each other).
+    BBox box;
+    for (uint32_t v : ids) box.add(P_[v]);
+    const Vec3 ext = box.max - box.min;
+    int ax[3] = {0, 1, 2};
+    std::sort(ax, ax + 3, [&](int a, int b) { return ext[a] > ext[b]; });
+    const double h = std::sqrt(std::max(ext[ax[0]] * ext[ax[1]], ext[ax[0]] * ext[ax[0]] * 1e-6) /
+                               double(parts_));
+    if (!(h > 0) || !std::isfinite(h)) return;
+    const uint32_t nx = uint32_t(ext[ax[0]] / h) + 2, ny = uint32_t(ext[ax[1]] / h) + 2;
+    if (uint64_t(nx) * ny > 65535) return;
+    cells_ = nx * ny;
+    cell_.assign(nv_, 0);
+    tbb::parallel_for(uint32_t(0), uint32_t(nv_), [&](uint32_t v) {
+      const double x = (P_[v][ax[0]] - box.min[ax[0]]) / h + kCellShift;
+      const double y = (P_[v][ax[1]] - box.min[ax[1]]) / h + kCellShift;
+      const uint32_t ix = uint32_t(std::clamp(x, 0.0, double(nx - 1)));
+      const uint32_t iy = uint32_t(std::clamp(y, 0.0, double(ny - 1)));
+      cell_[v] = uint16_t(ix + nx * iy);
+    });
   }
 
-  /// Every live triangle around u and v has all its vertices in part q.
-  bool within(uint32_t u, uint32_t v, uint16_t q) const {
+  /// Every live triangle around u and v has all its vertices in part q of `part`.
+  bool within(uint32_t u, uint32_t v, uint16_t q, const HugeVector<uint16_t>& part) const {
     for (uint32_t w : {u, v})
       for (uint32_t t : tris_of(w))
         if (tri_alive_[t])
           for (uint32_t x : T_[t])
-            if (part_[x] != q) return false;
+            if (part[x] != q) return false;
     return true;
   }
 
@@ -996,8 +1021,10 @@ class Engine {
 
   /// Apply a batch (see run_batched); the collapses done.
   uint64_t apply_batch(const HugeVector<BItem>& order, uint32_t pass, Output& out) {
-    // what each collapse did, in batch order: (index, faces removed)
-    std::vector<std::vector<std::pair<uint32_t, uint32_t>>> done(parts_ + 1);
+    // what each collapse did, in batch order: (index, faces removed); per part, per cell of
+    // the second partition, then the rest
+    std::vector<std::vector<std::pair<uint32_t, uint32_t>>> done(parts_ + cells_ + 1);
+    auto& done_rest = done.back();
     if (parts_ > 1) {
       if (uint64_t(epoch_) + 2 * order.size() + 16 >= 0xfffffff0u) {
         std::fill(mark_.begin(), mark_.end(), 0);
@@ -1031,7 +1058,7 @@ class Engine {
           const BItem& it = order[i];
           const uint16_t pv = part_[it.v];
           if (pv == q && (touched_[it.u] == pass || touched_[it.v] == pass)) continue;
-          if (pv != q || !within(it.u, it.v, uint16_t(q))) {
+          if (pv != q || !within(it.u, it.v, uint16_t(q), part_)) {
             deferred[q].push_back(i);
             continue;
           }
@@ -1042,11 +1069,35 @@ class Engine {
       std::vector<uint32_t> rest;
       for (auto& d : deferred) rest.insert(rest.end(), d.begin(), d.end());
       std::sort(rest.begin(), rest.end());
+      if (cells_ > 1) {
+        // the deferred, near the parts' borders, in the cells of the second partition (in
+        // parallel again, in order within each), those near both borders after them
+        // (the cells' epochs start above every mark the parts left)
+        std::vector<std::vector<uint32_t>> mine2(cells_), deferred2(cells_);
+        for (uint32_t i : rest) mine2[cell_[order[i].u]].push_back(i);
+        std::vector<uint32_t> epochs2(cells_, epoch_);
+        tbb::parallel_for(uint32_t(0), cells_, [&](uint32_t q) {
+          for (uint32_t i : mine2[q]) {
+            const BItem& it = order[i];
+            if (touched_[it.u] == pass || touched_[it.v] == pass) continue;
+            if (cell_[it.v] != q || !within(it.u, it.v, uint16_t(q), cell_)) {
+              deferred2[q].push_back(i);
+              continue;
+            }
+            if (const uint32_t r = try_item(it, pass, epochs2[q]))
+              done[parts_ + q].emplace_back(i, r);
+          }
+        });
+        epoch_ = *std::max_element(epochs2.begin(), epochs2.end());
+        rest.clear();
+        for (auto& d : deferred2) rest.insert(rest.end(), d.begin(), d.end());
+        std::sort(rest.begin(), rest.end());
+      }
       for (uint32_t i : rest)
-        if (const uint32_t r = try_item(order[i], pass, epoch_)) done[parts_].emplace_back(i, r);
+        if (const uint32_t r = try_item(order[i], pass, epoch_)) done_rest.emplace_back(i, r);
     } else {
       for (uint32_t i = 0; i < order.size(); ++i)
-        if (const uint32_t r = try_item(order[i], pass, epoch_)) done[0].emplace_back(i, r);
+        if (const uint32_t r = try_item(order[i], pass, epoch_)) done_rest.emplace_back(i, r);
     }
     // count them in batch order (the parts' runs interleaved as one), then the deferred
     uint64_t n = 0;
@@ -1061,10 +1112,16 @@ class Engine {
       out.collapses += n;
       return n;
     }
+    // (a sequence that redoes the pass: the parts' collapses, the cells', the rest; the parts
+    // (and the cells) are independent of each other, so each phase's in batch order)
     std::vector<std::pair<uint32_t, uint32_t>> all;
     for (uint32_t q = 0; q < parts_; ++q) all.insert(all.end(), done[q].begin(), done[q].end());
     std::sort(all.begin(), all.end());
-    all.insert(all.end(), done[parts_].begin(), done[parts_].end());
+    const size_t cells_from = all.size();
+    for (uint32_t q = 0; q < cells_; ++q)
+      all.insert(all.end(), done[parts_ + q].begin(), done[parts_ + q].end());
+    std::sort(all.begin() + cells_from, all.end());
+    all.insert(all.end(), done_rest.begin(), done_rest.end());
     for (auto [i, r] : all) {
       faces_ -= r;
       --verts_;
@@ -1496,6 +1553,8 @@ class Engine {
   uint32_t last_pass_ = 0;                         // the last batched pass (0: none)
   HugeVector<uint16_t> part_;                      // spatial part of each vertex (batched passes)
   uint32_t parts_ = 1;
+  HugeVector<uint16_t> cell_;  // its cell in the second partition (batched passes), if cells_
+  uint32_t cells_ = 0;
   uint64_t sample_every_ = 1, since_sample_ = 0;
   HugeVector<Quadric> Q_;
   HugeVector<std::array<float, 3>> n0_;  // the input's vertex normals (fitting)
