@@ -12,7 +12,10 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <thread>
 #include <vector>
+
+#include <tbb/global_control.h>
 
 #include "core/error.h"
 #include "core/memory.h"
@@ -347,6 +350,45 @@ constexpr uint64_t kInMemoryBytesPerFace = 320;
 /// half a "v x y z" line), so that the face count is not underestimated.
 constexpr uint64_t kFileBytesPerFaceMin = 16;
 
+/// Working memory of simplifying one chunk of a store, per face of the chunk (the engine, its
+/// soup and the rebuilt chunk, or a curve run's copy of it: measured about 280 bytes a face,
+/// 37 MiB a thread for chunks of 131k faces), with room to spare.
+constexpr uint64_t kChunkWorkBytesPerFace = 400;
+/// What the process takes besides the cache and the working sets (code, libraries, buffers).
+constexpr uint64_t kBaseBytes = uint64_t(16) << 20;
+
+/// Threads for simplifying a store whose largest chunk has `biggest` faces within `budget`
+/// bytes in all: half of it at most for the working sets of the chunks simplified at once.
+int simplify_threads(uint64_t biggest, uint64_t budget) {
+  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  if (biggest == 0) return hw;
+  return static_cast<int>(
+      std::clamp<uint64_t>(budget / 2 / (biggest * kChunkWorkBytesPerFace), 1, hw));
+}
+
+/// Simplify the store at `path` in place and commit it, within `budget` bytes in all: the
+/// chunk cache gets 60% of it, less where the threads' working sets need more than the rest
+/// (at least a quarter), and the threads are as many as the rest allows. (With 60% and both
+/// threads, a 4M-face store in chunks of 131k faces peaked at 145 MiB for 100 MiB and 220 MiB
+/// for 200 MiB; now 117 / 170 MiB.)
+SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
+  uint64_t biggest = 0;
+  {
+    const ChunkedMesh probe = ChunkedMesh::open(path, budget / 10 * 6);
+    if (const Manifest* man = probe.manifest())
+      for (const ChunkInfo& c : man->chunks) biggest = std::max(biggest, c.faces);
+  }
+  const int threads = simplify_threads(biggest, budget);
+  const uint64_t work = uint64_t(threads) * biggest * kChunkWorkBytesPerFace + kBaseBytes;
+  const uint64_t cache =
+      std::clamp<uint64_t>(budget > work ? budget - work : 0, budget / 4, budget / 10 * 6);
+  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+  ChunkedMesh m = ChunkedMesh::open(path, cache);
+  SimplifyResult r = simplify(m, nullptr, o);
+  m.commit();
+  return r;
+}
+
 int cmd_simplify(int argc, char** argv) {
   Args a = parse(argc, argv, 2,
                  {"ratio", "faces", "vertices", "max-error", "fit", "cost", "memory", "tmp"},
@@ -384,11 +426,9 @@ int cmd_simplify(int argc, char** argv) {
     clone_store(in, out);
     try {
       // The chunk cache gets 60% of the budget; the rest is the working memory of the chunks
-      // being simplified and the regrouping waves.
+      // being simplified and the regrouping waves (see simplify_store).
       const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
-      ChunkedMesh m = ChunkedMesh::open(out, budget / 10 * 6);
-      r = simplify(m, nullptr, o);
-      m.commit();
+      r = simplify_store(out, budget, o);
     } catch (...) {
       std::error_code ec;
       fs::remove_all(out, ec);
@@ -425,11 +465,7 @@ int cmd_simplify(int argc, char** argv) {
         io.memory_budget = budget;
         io.progress = terminal_progress("importing");
         import_mesh(in, tmp, io);
-        {
-          ChunkedMesh m = ChunkedMesh::open(tmp, budget / 10 * 6);
-          r = simplify(m, nullptr, o);
-          m.commit();
-        }
+        r = simplify_store(tmp, budget, o);
         ExportOptions eo;
         eo.memory_budget = budget;
         eo.progress = terminal_progress("exporting");

@@ -128,6 +128,29 @@ def test_cli_simplify_and_compare(tmp_path):
     assert abs(mp.load(str(tmp_path / "q.ply")).n_faces() - 6945) <= 70
 
 
+def test_cli_simplify_of_a_store_stays_within_its_memory_budget(tmp_path):
+    # a 1M-face scan in chunks of 131k faces, simplified within 64 MiB in all: the threads
+    # are as many as the budget holds the chunks' working sets of (before: 113 MiB, both
+    # threads with the cache at 60%)
+    import re
+
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if not exe:
+        pytest.skip("no meshpipe executable")
+    ply, store, out = tmp_path / "s.ply", tmp_path / "s.mps", tmp_path / "o.mps"
+    for args in (["synth", str(ply), "--faces", "1000000", "--seed", "3"],
+                 ["import", str(ply), str(store)]):
+        r = subprocess.run([exe] + args, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    faces = mp.open(str(store)).n_faces()
+    r = subprocess.run([exe, "simplify", str(store), str(out), "--ratio", "0.02", "--memory",
+                        "64M"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    peak = float(re.search(r"peak memory ([0-9.]+) MiB", r.stdout).group(1))
+    assert peak <= 64, r.stdout
+    assert abs(mp.open(str(out)).n_faces() - 0.02 * faces) <= 0.0002 * faces
+
+
 @needs_bunny
 def test_cli_simplify_a_file_too_big_for_the_budget_goes_out_of_core(tmp_path):
     # 69k faces do not fit 8 MiB in memory: imported into a temporary store beside the
