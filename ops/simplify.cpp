@@ -650,7 +650,7 @@ constexpr uint32_t kCurveChunks = 64, kCurveSample = 16;
 /// One pass over all chunks: error curves, the global budget, apply. Returns the pass.
 /// `final_aim`: the pass aims at the run's goal (else at a stop on the way, which a later pass
 /// trims exactly: a sample of curves is enough).
-/// `aim.faces`: the faces the pass aims at; `aim.vertices`, if set: the vertex target, used
+/// `aim_at.faces`: the faces the pass aims at; `aim_at.vertices`, if set: the vertex target, used
 /// when there is one chunk (it is the whole mesh then).
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
                         const Target& aim_at, bool final_aim, SimplifyResult& res,
