@@ -51,16 +51,20 @@ HalfedgeMesh simplified_bunny(const SimplifyOptions& o, SimplifyResult* r = null
   return m;
 }
 
-/// A closed scan-like mesh of about `faces` faces (tools/synth), built in memory.
-HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
+/// A scan-like mesh of about `faces` faces (tools/synth), built in memory: closed, or with
+/// the generator's holes (whose vertices stay unreferenced, as in real scans).
+HalfedgeMesh synth_scan(uint64_t faces, uint64_t seed, bool closed) {
   SynthOptions so;
   so.faces = faces;
-  so.holes = 0;
+  if (closed) so.holes = 0;
   so.seed = seed;
   HalfedgeMesh m;
   MeshBuilder b(m);
   synthesize_scan(b, so);
   return m;
+}
+HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
+  return synth_scan(faces, seed, true);
 }
 
 HalfedgeMesh grid(int n, double size = 1.0) {
@@ -542,14 +546,7 @@ TEST(Simplify, AStoreOfManyChunksMeetsTheTargetWithEitherCost) {
 TEST(Simplify, AVertexTargetCountsEveryVertexAndIsMet) {
   // a scan with holes, whose vertices inside the holes stay unreferenced (as in real scans):
   // n_vertices counts them (they are kept), in memory exactly, on a store within 1%
-  SynthOptions so;
-  so.faces = 60000;
-  so.seed = 4;
-  HalfedgeMesh scan;
-  {
-    MeshBuilder b(scan);
-    synthesize_scan(b, so);
-  }
+  const HalfedgeMesh scan = synth_scan(60000, 4, false);
   auto unreferenced = [](const HalfedgeMesh& m) {
     uint64_t n = 0;
     for (Vertex v : m.vertices()) n += m.is_isolated(v);

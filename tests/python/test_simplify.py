@@ -38,11 +38,16 @@ def test_listing9_as_printed_keeps_the_locked_boundary():
     assert mesh.select_boundary_edges().n_selected() == 223
 
 
-@needs_bunny
-def test_a_vertex_target_is_met_on_a_store_and_must_leave_room_for_the_surface(tmp_path):
+def bunny_store(tmp_path):
+    """The bunny as a store of about 87 chunks, opened with a 2 MiB cache; (mesh, path)."""
     store = str(tmp_path / "b.mps")
     mp.import_mesh(BUNNY, store, chunk_faces=800)
-    mesh = mp.open(store, memory="2M")
+    return mp.open(store, memory="2M"), store
+
+
+@needs_bunny
+def test_a_vertex_target_is_met_on_a_store_and_must_leave_room_for_the_surface(tmp_path):
+    mesh, _ = bunny_store(tmp_path)
     r = mp.MeshSimplification.simplify(mesh, n_vertices=4_000)
     assert abs(mesh.n_vertices() - 4_000) <= 40 and r["target_met"]
     mesh = mp.load(BUNNY)
@@ -53,9 +58,7 @@ def test_a_vertex_target_is_met_on_a_store_and_must_leave_room_for_the_surface(t
 
 @needs_bunny
 def test_ratio_on_a_store_meets_the_target_and_commits(tmp_path):
-    store = str(tmp_path / "b.mps")
-    mp.import_mesh(BUNNY, store, chunk_faces=800)
-    mesh = mp.open(store, memory="2M")
+    mesh, store = bunny_store(tmp_path)
     r = mp.MeshSimplification.simplify(mesh, ratio=0.1)
     assert abs(mesh.n_faces() - 6945) <= 70
     assert len(r["passes"]) >= 2 and r["passes"][0]["chunks"] > r["passes"][-1]["chunks"]
