@@ -369,8 +369,8 @@ int simplify_threads(uint64_t biggest, uint64_t budget) {
 /// Simplify the store at `path` in place and commit it, within `budget` bytes in all: the
 /// chunk cache gets 60% of it, less where the threads' working sets need more than the rest
 /// (at least a quarter), and the threads are as many as the rest allows. (With 60% and both
-/// threads, a 4M-face store in chunks of 131k faces peaked at 145 MiB for 100 MiB and 220 MiB
-/// for 200 MiB; now 117 / 170 MiB.)
+/// threads, a 4M-face file simplified through a store in chunks of 131k faces peaked at
+/// 145 MiB for 100 MiB and 220 MiB for 200 MiB; now 98-103 / 173 MiB.)
 SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
   uint64_t biggest = 0;
   {
@@ -425,8 +425,8 @@ int cmd_simplify(int argc, char** argv) {
   if (is_store_dir(in)) {
     clone_store(in, out);
     try {
-      // The chunk cache gets 60% of the budget; the rest is the working memory of the chunks
-      // being simplified and the regrouping waves (see simplify_store).
+      // The chunk cache gets at most 60% of the budget; the rest is the working memory of the
+      // chunks being simplified and the regrouping waves (see simplify_store).
       const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
       r = simplify_store(out, budget, o);
     } catch (...) {
