@@ -134,6 +134,23 @@ Soup soup_of(const HalfedgeMesh& m) {
   return s;
 }
 
+/// Refuse a mesh whose faces use a vertex without a finite position (NaN or infinite: a
+/// collapse cannot be costed or placed there, and the engine's frame is taken from the
+/// positions): InvalidArgument naming the first such vertex, `where` saying which mesh.
+void check_finite(const HalfedgeMesh& m, const std::string& where) {
+  const std::vector<Vec3>& P = m.positions();
+  for (Vertex v : m.vertices()) {
+    const Vec3& p = P[v.idx()];
+    if (std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z())) continue;
+    if (m.is_isolated(v)) continue;  // (unused: kept as it is, as every unused vertex)
+    char buf[160];
+    std::snprintf(buf, sizeof buf, "vertex %u has a non-finite position (%g %g %g)", v.idx(), p.x(),
+                  p.y(), p.z());
+    throw InvalidArgument("simplify: " + where + buf +
+                          "; move the vertex or delete it (with its faces) first");
+  }
+}
+
 /// Copy the user properties of `from` (kind container) to `to`, element map new -> old.
 void copy_properties(const PropertyContainer& from, PropertyContainer& to,
                      const std::vector<uint32_t>& old_of_new) {
@@ -221,6 +238,7 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   SimplifyResult res;
   res.faces_before = mesh.n_faces();
   res.vertices_before = mesh.n_vertices();
+  check_finite(mesh, "");
   Soup s = soup_of(mesh);
   std::vector<uint8_t> locked(mesh.vertices_size(), 0);
   for (Vertex v : mesh.vertices()) {
@@ -309,6 +327,7 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
 qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
                            const Target& target, double max_error, bool record, bool apply,
                            const std::vector<qem::Step>* replay = nullptr) {
+  check_finite(ch.mesh, "chunk " + std::to_string(ch.id) + ", ");
   std::vector<uint8_t> seam;
   std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
   Soup s = soup_of(ch.mesh);
@@ -480,6 +499,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     uint32_t k, l;
     bool operator<(const Ref& o) const { return std::tie(g, k, l) < std::tie(o.g, o.k, o.l); }
   };
+  for (const Chunk* c : ms) check_finite(c->mesh, "chunk " + std::to_string(c->id) + ", ");
   std::vector<Ref> refs;
   size_t copies = 0;
   for (const Chunk* c : ms) copies += c->mesh.n_vertices();
@@ -797,6 +817,11 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
           "simplify: the selection was made for another mesh or before it "
           "changed");
   }
+  // (in memory, before any chunk changes; a store's positions were checked on import, and
+  // each chunk is checked again as it is simplified)
+  if (!mesh.cache())
+    mesh.for_each_chunk(
+        [&](const Chunk& ch) { check_finite(ch.mesh, "chunk " + std::to_string(ch.id) + ", "); });
   SimplifyResult res;
   res.faces_before = mesh.n_faces();
   res.vertices_before = mesh.n_vertices();

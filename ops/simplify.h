@@ -102,7 +102,8 @@ struct SimplifyResult {
 /// read from doubles stays in doubles.
 /// @param movable  if not null, one flag per vertex (vertices_size()): only flagged vertices
 ///                 may be moved or removed (the paper's `selection`); null = all may
-/// @throws InvalidArgument on bad options or a movable mask of the wrong size
+/// @throws InvalidArgument on bad options, a movable mask of the wrong size, or a vertex of a
+///         face at a non-finite position (named; the mesh is left as it was)
 SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
                         const SimplifyOptions& options = {});
 
@@ -116,6 +117,8 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
 /// store's chunk cache plus, per thread, the working set of one chunk (about 1 KiB per face
 /// of the largest chunk); open the store with a cache budget that leaves room for it.
 /// @param movable  a VertexSelection of the mesh, or null: only its vertices may move or go
+/// @throws InvalidArgument as the in-memory simplify() (a non-finite position is named with
+///         its chunk; an in-memory chunked mesh is checked before any chunk changes)
 SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable,
                         const SimplifyOptions& options = {});
 

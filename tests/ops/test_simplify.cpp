@@ -4,8 +4,10 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <random>
 #include <set>
 
@@ -239,6 +241,45 @@ TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
   for (Vertex v : m.vertices()) EXPECT_EQ(m.position(v).z(), 0.0);
   EXPECT_EQ(boundary_loops(m), 1u);
   EXPECT_LT(r.max_error, 1e-12);
+}
+
+TEST(Simplify, ANonFinitePositionIsRefusedByNameAndNothingChanges) {
+  for (const double bad : {std::nan(""), std::numeric_limits<double>::infinity()}) {
+    HalfedgeMesh m = bumpy_grid(20);
+    m.position(m.vertex_handle(37)) = Vec3(0.5, bad, 0.1);
+    const Vec3 stray = Vec3(bad, bad, bad);
+    m.add_vertex(stray);  // unused by any face: not in the way
+    const HalfedgeMesh before = m;
+    SimplifyOptions o;
+    o.ratio = 0.1;
+    try {
+      simplify(m, nullptr, o);
+      ADD_FAILURE() << "a mesh with a non-finite position was simplified";
+    } catch (const InvalidArgument& e) {
+      EXPECT_NE(std::string(e.what()).find("vertex 37 has a non-finite position"),
+                std::string::npos)
+          << e.what();
+    }
+    EXPECT_EQ(m.n_faces(), before.n_faces());
+    EXPECT_EQ(m.n_vertices(), before.n_vertices());
+    for (Vertex v : m.vertices()) {
+      if (v.idx() == 37 || v.idx() + 1 == m.vertices_size()) continue;  // (NaN != NaN)
+      ASSERT_EQ(m.position(v), before.position(v));
+    }
+    // the same mesh in chunks (in memory): refused before any chunk changes
+    ChunkedMesh cm = ChunkedMesh::from_mesh(before);
+    const uint64_t faces = cm.n_faces();
+    EXPECT_THROW(simplify(cm, nullptr, o), InvalidArgument);
+    EXPECT_EQ(cm.n_faces(), faces);
+    // and with the vertex moved back to a finite place, it simplifies, the stray point kept
+    m.position(m.vertex_handle(37)) = Vec3(0.5, 0.5, 0.1);
+    simplify(m, nullptr, o);
+    EXPECT_LE(m.n_faces(), before.n_faces() / 10 + 1);
+    EXPECT_TRUE(m.check_topology().ok());
+    size_t non_finite = 0;
+    for (Vertex v : m.vertices()) non_finite += !std::isfinite(m.position(v).x());
+    EXPECT_EQ(non_finite, 1u);
+  }
 }
 
 TEST(Simplify, LockedVerticesKeepTheirPositionsBitForBit) {

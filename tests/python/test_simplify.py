@@ -95,6 +95,26 @@ def test_bad_arguments_raise():
         mp.MeshSimplification.simplify(mesh, mesh.empty_face_selection())
 
 
+def test_a_non_finite_position_is_refused_and_the_mesh_kept():
+    # a numpy edit that left a NaN: refused by name, nothing changed; fixed, it simplifies
+    n = 30
+    xs, ys = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    pts = np.c_[xs.ravel(), ys.ravel(), 0.1 * np.sin(0.4 * xs.ravel())]
+    a = (np.arange(n - 1)[None, :] + n * np.arange(n - 1)[:, None]).ravel()
+    tris = np.r_[np.c_[a, a + 1, a + n + 1], np.c_[a, a + n + 1, a + n]]
+    mesh = mp.triangle_mesh(pts, tris)
+    mesh.points()[100] = [np.nan, 3.0, 0.0]
+    before = np.array(mesh.points())
+    with pytest.raises(ValueError, match="vertex 100 has a non-finite position"):
+        mp.MeshSimplification.simplify(mesh, ratio=0.1)
+    assert mesh.n_faces() == len(tris)
+    np.testing.assert_array_equal(np.asarray(mesh.points()), before)  # (NaN equals NaN here)
+    mesh.points()[100] = pts[100]
+    r = mp.MeshSimplification.simplify(mesh, ratio=0.1)
+    assert r["target_met"] and mesh.is_valid_topology()
+    assert np.isfinite(np.asarray(mesh.points())).all()
+
+
 @needs_bunny
 def test_cli_simplify_and_compare(tmp_path):
     exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
