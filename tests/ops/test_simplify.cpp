@@ -228,6 +228,149 @@ TEST(Simplify, NoComponentVanishes) {
   }
 }
 
+/// A messy scan-like mesh from `seed`: a noisy grid (some flat, some wavy) with holes, and the
+/// defects of real scans added at random: duplicate and flipped duplicate faces, fins on an
+/// edge (non-manifold), faces with a repeated corner, duplicate vertices, zero-area slivers,
+/// bowties at a vertex, stray points; sometimes in tiny or huge units far from the origin.
+HalfedgeMesh messy_mesh(uint64_t seed, int max_side) {
+  std::mt19937_64 rng(seed);
+  auto U = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+  auto I = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
+  const int W = I(2, max_side), H = I(2, max_side);
+  const bool wavy = I(0, 1);
+  std::vector<Vec3> P;
+  for (int y = 0; y < H; ++y)
+    for (int x = 0; x < W; ++x)
+      P.push_back(Vec3(x + (I(0, 3) == 0 ? U(-0.4, 0.4) : 0.0), y,
+                       wavy ? 0.5 * std::sin(0.3 * x) * std::cos(0.2 * y) : 0.0));
+  std::vector<std::array<uint64_t, 3>> T;
+  const double hole = U(0, 0.3);
+  for (int y = 0; y + 1 < H; ++y)
+    for (int x = 0; x + 1 < W; ++x) {
+      const uint64_t a = uint64_t(y) * W + x, b = a + 1, c = a + W, d = c + 1;
+      if (U(0, 1) > hole) T.push_back({a, b, d});
+      if (U(0, 1) > hole) T.push_back({a, d, c});
+    }
+  for (int k = I(0, 40); k > 0 && !T.empty(); --k) {
+    const auto t = T[I(0, int(T.size()) - 1)];
+    const uint64_t n = P.size();
+    switch (I(0, 7)) {
+      case 0:
+        T.push_back(t);
+        break;
+      case 1:
+        T.push_back({t[0], t[2], t[1]});
+        break;
+      case 2:
+        P.push_back(P[t[0]] + Vec3(0, 0, 1)), T.push_back({t[0], t[1], n});
+        break;
+      case 3:
+        T.push_back({t[0], t[0], t[1]});
+        break;
+      case 4:
+        P.push_back(P[t[1]]), T.push_back({t[0], n, t[2]});
+        break;
+      case 5:
+        P.push_back(P[t[0]]);
+        break;
+      case 6:
+        P.push_back(0.5 * (P[t[0]] + P[t[1]])), T.push_back({t[0], t[1], n});
+        break;
+      default:
+        P.push_back(P[t[0]] + Vec3(0.3, 0.3, 0.5)), P.push_back(P[t[0]] + Vec3(-0.3, 0.3, 0.5));
+        T.push_back({t[0], n, n + 1});
+    }
+  }
+  if (I(0, 3) == 0) {
+    const double scale = std::pow(10.0, U(-6, 6));
+    const Vec3 origin(U(-1e6, 1e6), U(-1e6, 1e6), 0);
+    for (Vec3& p : P) p = p * scale + origin;
+  }
+  HalfedgeMesh m;
+  for (const Vec3& p : P) m.add_vertex(p);
+  std::vector<uint64_t> off{0}, ind;
+  for (const auto& t : T) {
+    ind.insert(ind.end(), t.begin(), t.end());
+    off.push_back(ind.size());
+  }
+  m.build_from_polygons(off.data(), ind.data(), off.size() - 1);
+  return m;
+}
+
+TEST(Simplify, MessyMeshesGiveValidMeshesThatKeepTheirLocksAndPieces) {
+  // random targets, guards and locks on random messy meshes (fixed seeds), in memory (small
+  // and in the batched passes) and as stores of small chunks: the result is a valid mesh, no
+  // larger than the input, with every piece, every locked position and finite positions
+  for (uint64_t seed = 1; seed <= 36; ++seed) {
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    HalfedgeMesh m = messy_mesh(seed, seed % 9 == 0 ? 180 : 50);
+    if (m.n_faces() == 0) continue;
+    const bool as_store = seed % 3 == 0;
+    const std::string ply = tmp("messy.ply"), store = tmp("messy.mps"), out = tmp("messy_out.ply");
+    if (as_store) {  // (the input as the store sees it: the file's single precision)
+      save_mesh(m, ply);
+      m = load_mesh(ply).mesh;
+    }
+    std::mt19937_64 rng(seed * 7919);
+    auto U = [&](double a, double b) { return std::uniform_real_distribution<double>(a, b)(rng); };
+    auto I = [&](int a, int b) { return std::uniform_int_distribution<int>(a, b)(rng); };
+    SimplifyOptions o;
+    switch (I(0, 2)) {
+      case 0:
+        o.ratio = std::pow(10.0, U(-3, 0));
+        break;
+      case 1:
+        o.n_faces = uint64_t(I(1, int(m.n_faces())));
+        break;
+      default:
+        o.n_vertices = uint64_t(I(1, int(m.n_vertices())));
+    }
+    o.lock_boundary = I(0, 1);
+    if (I(0, 3) == 0) o.aspect_ratio = U(2, 20);
+    if (I(0, 3) == 0) o.normal_deviation = U(5, 60);
+    if (I(0, 4) == 0) o.max_valence = unsigned(I(4, 10));
+    if (I(0, 3) == 0) o.cost = SimplifyCost::kQuadric;
+    std::set<std::array<double, 3>> locked;
+    std::vector<uint8_t> movable;
+    if (I(0, 2) == 0 && !as_store) movable = random_locks(m, uint32_t(seed), 5, locked);
+    if (o.lock_boundary)
+      for (Vertex v : m.vertices())
+        if (m.is_boundary(v))
+          locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+    const uint64_t pieces = connected_components(ChunkedMesh::from_mesh(m)).n_components;
+    HalfedgeMesh s = m;
+    try {
+      if (!as_store) {
+        simplify(s, movable.empty() ? nullptr : &movable, o);
+      } else {
+        import_store(ply, "messy.mps", uint32_t(I(64, 2048)));
+        {
+          ChunkedMesh cm = ChunkedMesh::open(store, uint64_t(I(1, 16)) << 20);
+          simplify(cm, nullptr, o);
+          cm.for_each_chunk([&](const Chunk& ch) { EXPECT_TRUE(ch.mesh.check_topology().ok()); });
+          cm.commit();
+        }
+        export_store(store, out);
+        s = load_mesh(out).mesh;
+        fs::remove_all(store);
+        fs::remove(ply);
+        fs::remove(out);
+      }
+    } catch (const InvalidArgument& e) {
+      // refused only for a vertex target below the stray points' count
+      EXPECT_NE(o.n_vertices, 0u) << e.what();
+      continue;
+    }
+    EXPECT_TRUE(s.check_topology().ok());
+    EXPECT_LE(s.n_faces(), m.n_faces());
+    EXPECT_EQ(connected_components(ChunkedMesh::from_mesh(s)).n_components, pieces);
+    const auto after = positions(s);
+    for (const auto& p : locked) ASSERT_TRUE(after.count(p)) << "a locked vertex moved or went";
+    for (const auto& p : after)
+      ASSERT_TRUE(std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]));
+  }
+}
+
 TEST(Simplify, PlaneCollapsesToAFewTrianglesOfTheSameArea) {
   HalfedgeMesh m = grid(30);
   SimplifyOptions o;
