@@ -166,7 +166,17 @@ void copy_properties(const PropertyContainer& from, PropertyContainer& to,
 void survivors(const Soup& s, const std::vector<uint8_t>& alive,
                const std::vector<uint32_t>& new_of_old, std::vector<uint64_t>& offsets,
                std::vector<uint64_t>& indices, std::vector<uint32_t>& tri_of_face) {
-  offsets.assign(1, 0);
+  // (reserved first: grown one push at a time, the arrays of a big result were most of the
+  // time of turning it back into a mesh)
+  const size_t n = static_cast<size_t>(
+      std::count_if(alive.begin(), alive.end(), [](uint8_t a) { return a != 0; }));
+  offsets.clear();
+  indices.clear();
+  tri_of_face.clear();
+  reserve_huge(offsets, n + 1);
+  reserve_huge(indices, 3 * n);
+  reserve_huge(tri_of_face, n);
+  offsets.push_back(0);
   for (uint32_t t = 0; t < s.tris.size(); ++t) {
     if (!alive[t]) continue;
     for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
