@@ -378,6 +378,47 @@ void ChunkedMesh::commit() {
   impl_->store->commit();
 }
 
+void ChunkedMesh::keep_lod_level(double error, std::vector<uint32_t> parent_of_previous) {
+  if (!impl_->store)
+    throw InvalidArgument("keep_lod_level: an in-memory mesh has no store to keep levels in");
+  Store& st = *impl_->store;
+  std::vector<LodLevel>& lod = st.staged().lod;
+  const uint32_t n = static_cast<uint32_t>(n_chunks());
+  if (lod.empty() != parent_of_previous.empty() ||
+      (!lod.empty() && parent_of_previous.size() != lod.back().chunks.size()))
+    throw InvalidArgument("keep_lod_level: " + std::to_string(parent_of_previous.size()) +
+                          " parents for a previous level of " +
+                          std::to_string(lod.empty() ? 0 : lod.back().chunks.size()) + " chunks");
+  for (uint32_t p : parent_of_previous)
+    if (p >= n)
+      throw InvalidArgument("keep_lod_level: parent " + std::to_string(p) + " of " +
+                            std::to_string(n) + " chunks");
+  impl_->cache->flush();
+  LodLevel level;
+  level.faces = n_faces();
+  level.vertices = n_vertices();
+  level.error = error;
+  level.chunks = st.keep_level_files(static_cast<uint32_t>(lod.size()));
+  if (!lod.empty()) lod.back().parent = std::move(parent_of_previous);
+  lod.push_back(std::move(level));
+}
+
+void ChunkedMesh::clear_lod() {
+  if (impl_->store) impl_->store->staged().lod.clear();
+}
+
+Chunk ChunkedMesh::read_lod_chunk(uint32_t level, uint32_t index) const {
+  if (!impl_->store)
+    throw InvalidArgument("read_lod_chunk: an in-memory mesh has no levels of detail");
+  Chunk c = impl_->store->read_level_chunk(level, index);
+  // (an operation's working properties, "meshpipe:...", may ride along in a level's files)
+  std::vector<std::string> working;
+  for (const auto& a : c.mesh.vertex_property_container().arrays())
+    if (a->name().compare(0, 9, "meshpipe:") == 0) working.push_back(a->name());
+  for (const std::string& n : working) c.mesh.remove_vertex_property(n);
+  return c;
+}
+
 // ------------------------------------------------------------------ traversal
 
 namespace {

@@ -91,6 +91,22 @@ class ChunkedMesh {
   /// Write dirty chunks back and publish a new generation (stores only).
   void commit();
 
+  // ---------------------------------------------------------------- levels of detail (stores)
+  /// Keep the chunks as they are now as the next, coarser level of the store's LOD hierarchy
+  /// (manifest().lod; see LodLevel): dirty chunks are written back and each chunk file gets a
+  /// name of its own for the level, so later changes leave the level as it is. commit()
+  /// publishes it.
+  /// @param error                see LodLevel::error
+  /// @param parent_of_previous  per chunk of the level kept before: its chunk now (empty for
+  ///                             the first level)
+  /// @throws InvalidArgument for an in-memory mesh, or parents that do not fit the levels
+  void keep_lod_level(double error, std::vector<uint32_t> parent_of_previous);
+  /// Drop the kept levels of detail (their files go at the next collect_garbage()).
+  void clear_lod();
+  /// Chunk `index` of level `level` of the LOD hierarchy, read from its file.
+  /// @throws InvalidArgument if there is no such level or chunk; CorruptError
+  Chunk read_lod_chunk(uint32_t level, uint32_t index) const;
+
   // ---------------------------------------------------------------- seams and changes
   /// The seam index of the current connectivity, built on first use (one pass over the
   /// chunks) and kept until connectivity_changed(). Selections hold on to the index they were

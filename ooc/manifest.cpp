@@ -264,22 +264,24 @@ std::string manifest_to_json(const Manifest& m) {
                     {"right", n.right},
                     {"chunk", n.chunk}});
   j["partition"] = part;
+  auto chunk_json = [&](const ChunkInfo& c) -> json {
+    return {{"id", c.id},
+            {"file", c.file},
+            {"file_bytes", c.file_bytes},
+            {"raw_bytes", c.raw_bytes},
+            {"checksum", hex64(c.checksum)},
+            {"bounds", bbox(c.bounds)},
+            {"vertices", c.vertices},
+            {"owned_vertices", c.owned_vertices},
+            {"faces", c.faces},
+            {"edges", c.edges},
+            {"owned_edges", c.owned_edges},
+            {"boundary_edges", c.boundary_edges},
+            {"seam_vertices", c.seam_vertices},
+            {"border_halfedges", c.border_halfedges}};
+  };
   json chunks = json::array();
-  for (auto& c : m.chunks)
-    chunks.push_back({{"id", c.id},
-                      {"file", c.file},
-                      {"file_bytes", c.file_bytes},
-                      {"raw_bytes", c.raw_bytes},
-                      {"checksum", hex64(c.checksum)},
-                      {"bounds", bbox(c.bounds)},
-                      {"vertices", c.vertices},
-                      {"owned_vertices", c.owned_vertices},
-                      {"faces", c.faces},
-                      {"edges", c.edges},
-                      {"owned_edges", c.owned_edges},
-                      {"boundary_edges", c.boundary_edges},
-                      {"seam_vertices", c.seam_vertices},
-                      {"border_halfedges", c.border_halfedges}});
+  for (auto& c : m.chunks) chunks.push_back(chunk_json(c));
   j["chunks"] = chunks;
   json props = json::array();
   for (auto& p : m.properties)
@@ -294,6 +296,19 @@ std::string manifest_to_json(const Manifest& m) {
                     {"bytes", x.bytes},
                     {"checksum", x.checksum}});
   j["selections"] = sels;
+  if (!m.lod.empty()) {  // (absent when there is none: stores without levels read as before)
+    json levels = json::array();
+    for (auto& l : m.lod) {
+      json cs = json::array();
+      for (auto& c : l.chunks) cs.push_back(chunk_json(c));
+      levels.push_back({{"faces", l.faces},
+                        {"vertices", l.vertices},
+                        {"error", num(l.error)},
+                        {"chunks", cs},
+                        {"parent", l.parent}});
+    }
+    j["lod"] = levels;
+  }
   return j.dump(1, '\t') + "\n";
 }
 
@@ -338,27 +353,26 @@ Manifest manifest_from_json(const std::string& text, const std::string& where) {
       d.chunk = n["chunk"].i32();
     }
   }
+  auto read_chunk_info = [&](const Node& n, ChunkInfo& c) {
+    c.id = n["id"].u32();
+    c.file = n["file"].str();
+    c.file_bytes = n["file_bytes"].u64();
+    c.raw_bytes = n["raw_bytes"].u64();
+    c.checksum = n["checksum"].hex();
+    c.bounds = n["bounds"].bbox();
+    c.vertices = n["vertices"].u64();
+    c.owned_vertices = n["owned_vertices"].u64();
+    c.faces = n["faces"].u64();
+    c.edges = n["edges"].u64();
+    c.owned_edges = n["owned_edges"].u64();
+    c.boundary_edges = n["boundary_edges"].u64();
+    c.seam_vertices = n["seam_vertices"].u64();
+    c.border_halfedges = n["border_halfedges"].u64();
+  };
   {
     Node cs = root["chunks"];
     m.chunks.resize(cs.size());
-    for (size_t i = 0; i < m.chunks.size(); ++i) {
-      Node n = cs.at(i);
-      ChunkInfo& c = m.chunks[i];
-      c.id = n["id"].u32();
-      c.file = n["file"].str();
-      c.file_bytes = n["file_bytes"].u64();
-      c.raw_bytes = n["raw_bytes"].u64();
-      c.checksum = n["checksum"].hex();
-      c.bounds = n["bounds"].bbox();
-      c.vertices = n["vertices"].u64();
-      c.owned_vertices = n["owned_vertices"].u64();
-      c.faces = n["faces"].u64();
-      c.edges = n["edges"].u64();
-      c.owned_edges = n["owned_edges"].u64();
-      c.boundary_edges = n["boundary_edges"].u64();
-      c.seam_vertices = n["seam_vertices"].u64();
-      c.border_halfedges = n["border_halfedges"].u64();
-    }
+    for (size_t i = 0; i < m.chunks.size(); ++i) read_chunk_info(cs.at(i), m.chunks[i]);
   }
   {
     Node ps = root["properties"];
@@ -380,6 +394,35 @@ Manifest manifest_from_json(const std::string& text, const std::string& where) {
       m.selections[i].file = n["file"].str();
       m.selections[i].bytes = n["bytes"].u64();
       m.selections[i].checksum = n["checksum"].u64();
+    }
+  }
+  if (j.contains("lod")) {
+    Node ls = root["lod"];
+    m.lod.resize(ls.size());
+    for (size_t k = 0; k < m.lod.size(); ++k) {
+      Node n = ls.at(k);
+      LodLevel& l = m.lod[k];
+      l.faces = n["faces"].u64();
+      l.vertices = n["vertices"].u64();
+      l.error = n["error"].dbl();
+      Node cs = n["chunks"];
+      l.chunks.resize(cs.size());
+      for (size_t i = 0; i < l.chunks.size(); ++i) read_chunk_info(cs.at(i), l.chunks[i]);
+      Node ps = n["parent"];
+      l.parent.resize(ps.size());
+      for (size_t i = 0; i < l.parent.size(); ++i) l.parent[i] = ps.at(i).u32();
+    }
+    // a hierarchy that does not hang together is a damaged manifest
+    for (size_t k = 0; k < m.lod.size(); ++k) {
+      const LodLevel& l = m.lod[k];
+      const bool last = k + 1 == m.lod.size();
+      if (l.parent.size() != (last ? 0 : l.chunks.size()))
+        ls.at(k).fail("has " + std::to_string(l.parent.size()) + " parents for " +
+                      std::to_string(l.chunks.size()) + " chunks");
+      for (uint32_t p : l.parent)
+        if (p >= m.lod[k + 1].chunks.size())
+          ls.at(k).fail("names parent " + std::to_string(p) + " of " +
+                        std::to_string(m.lod[k + 1].chunks.size()) + " chunks");
     }
   }
   return m;

@@ -65,6 +65,22 @@ struct PartitionNode {
   int32_t chunk = -1;
 };
 
+/// One level of the store's level-of-detail hierarchy, as a simplification kept it
+/// (SimplifyOptions::keep_levels): the chunks as one pass left them. Level 0 is the input, the
+/// last level the result (the store's own chunks). Within a level the chunks meet along their
+/// seams as in any store; chunk c of level k holds, at level k + 1, chunk parent[c], whose
+/// border with the other chunks of level k + 1 is the same as its children's (the seams
+/// between groups stay locked), so any cut through the levels is free of cracks.
+struct LodLevel {
+  uint64_t faces = 0;     ///< of all its chunks
+  uint64_t vertices = 0;  ///< distinct vertices
+  /// The largest collapse error up to this level (SimplifyResult::max_error, in the mesh's
+  /// units); 0 for the input.
+  double error = 0;
+  std::vector<ChunkInfo> chunks;  ///< its chunks (files of their own: chunks/l<k>_...)
+  std::vector<uint32_t> parent;   ///< per chunk: its chunk at the next level (empty on the last)
+};
+
 /// Everything in manifest.json.
 struct Manifest {
   int format_version = kStoreFormatVersion;
@@ -82,6 +98,7 @@ struct Manifest {
   std::vector<ChunkInfo> chunks;  ///< indexed by chunk id
   std::vector<PropertySchema> properties;
   std::vector<SavedSelection> selections;  ///< saved selections, by name
+  std::vector<LodLevel> lod;               ///< levels of detail kept, coarser ones later
 };
 
 /// Serialize to JSON text.

@@ -199,15 +199,10 @@ Manifest& Store::staged() {
   return impl_->staged;
 }
 
-Chunk Store::read_chunk(uint32_t id) const {
-  ChunkInfo info;
-  {
-    std::lock_guard<std::mutex> lock(impl_->mu);
-    if (id >= impl_->staged.chunks.size() || impl_->staged.chunks[id].file.empty())
-      throw InvalidArgument("store '" + impl_->path + "' has no chunk " + std::to_string(id));
-    info = impl_->staged.chunks[id];
-  }
-  const std::string path = impl_->path + "/" + info.file;
+namespace {
+/// Decode the chunk file `info` names (under the store at `dir`), checked against the entry.
+Chunk read_checked(const std::string& dir, const ChunkInfo& info, uint32_t id) {
+  const std::string path = dir + "/" + info.file;
   std::vector<uint8_t> bytes;
   try {
     bytes = read_file(path);
@@ -222,6 +217,62 @@ Chunk Store::read_chunk(uint32_t id) const {
   if (reader.file_checksum() != info.checksum)
     reader.fail("file", "whole-file checksum does not match the manifest (a different file?)");
   return c;
+}
+}  // namespace
+
+Chunk Store::read_chunk(uint32_t id) const {
+  ChunkInfo info;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    if (id >= impl_->staged.chunks.size() || impl_->staged.chunks[id].file.empty())
+      throw InvalidArgument("store '" + impl_->path + "' has no chunk " + std::to_string(id));
+    info = impl_->staged.chunks[id];
+  }
+  return read_checked(impl_->path, info, id);
+}
+
+Chunk Store::read_level_chunk(uint32_t level, uint32_t index) const {
+  ChunkInfo info;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    const auto& lod = impl_->staged.lod;
+    if (level >= lod.size() || index >= lod[level].chunks.size())
+      throw InvalidArgument("store '" + impl_->path + "' has no chunk " + std::to_string(index) +
+                            " at level of detail " + std::to_string(level) + " (it has " +
+                            std::to_string(lod.size()) + " levels)");
+    info = lod[level].chunks[index];
+  }
+  return read_checked(impl_->path, info, info.id);
+}
+
+std::vector<ChunkInfo> Store::keep_level_files(uint32_t level) {
+  std::vector<ChunkInfo> chunks;
+  uint64_t generation;
+  {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    chunks = impl_->staged.chunks;
+    generation = impl_->committed.generation + 1;
+  }
+  bool linked = false;
+  for (ChunkInfo& c : chunks) {
+    if (c.file.empty()) continue;
+    char buf[80];
+    std::snprintf(buf, sizeof buf, "chunks/l%u_c%06u_g%llu.bin", level, c.id,
+                  static_cast<unsigned long long>(generation));
+    const std::string from = impl_->path + "/" + c.file, to = impl_->path + "/" + buf;
+    // (a name left by an earlier, uncommitted run of this generation belongs to a level that
+    // this one replaces)
+    ::unlink(to.c_str());
+    if (::link(from.c_str(), to.c_str()) == 0) {
+      linked = true;
+    } else {
+      const std::vector<uint8_t> bytes = read_file(from);
+      write_file_atomic(to, to + ".tmp", bytes.data(), bytes.size());
+    }
+    c.file = buf;
+  }
+  if (linked) fsync_dir(impl_->path + "/chunks");
+  return chunks;
 }
 
 ChunkInfo Store::write_chunk(const Chunk& chunk) {
@@ -347,6 +398,9 @@ size_t Store::collect_garbage() {
         if (!c.file.empty()) live.insert(c.file);
     for (auto* m : {&impl_->committed, &impl_->staged})
       for (auto& x : m->selections) live.insert(x.file);
+    for (auto* m : {&impl_->committed, &impl_->staged})
+      for (auto& l : m->lod)
+        for (auto& c : l.chunks) live.insert(c.file);
   }
   size_t removed = 0;
   const std::string dir = impl_->path + "/chunks";

@@ -90,12 +90,25 @@ class Store {
   /// Drop the saved selection `name` from the staged manifest; false if there was none.
   bool remove_selection(const std::string& name);
 
+  /// Keep the staged chunks' files as level `level` of the level-of-detail hierarchy: each
+  /// file gets a second name of its own, chunks/l<level>_c<id>_g<generation + 1>.bin (a hard
+  /// link, or a copy where links are not possible), which later writes of the chunk do not
+  /// touch. Returns the chunks' entries under those names (the caller puts them in
+  /// staged().lod). Call it when no write_chunk() is running.
+  /// @throws IoError if a file cannot be linked or copied
+  std::vector<ChunkInfo> keep_level_files(uint32_t level);
+  /// Read and decode chunk `index` of level `level` of the staged manifest's LOD hierarchy,
+  /// checked as read_chunk() checks.
+  /// @throws InvalidArgument if there is no such level or chunk; CorruptError as read_chunk()
+  Chunk read_level_chunk(uint32_t level, uint32_t index) const;
+
   /// Publish the staged manifest as generation + 1, atomically and durably (manifest.json.tmp,
   /// fsync, rename over manifest.json, fsync the directory). Call it when no write_chunk() is
   /// running. @throws IoError (the committed generation is then unchanged)
   void commit();
-  /// Remove chunk files and temporaries not referenced by the committed manifest. Files the
-  /// staged manifest references (written but not committed yet) are kept. Call it when no
+  /// Remove chunk files and temporaries not referenced by the committed manifest (its chunks,
+  /// selections and levels of detail). Files the staged manifest references (written but not
+  /// committed yet) are kept. Call it when no
   /// write_chunk() is running: in-flight temporaries would be removed.
   /// @return number of files removed
   size_t collect_garbage();

@@ -391,6 +391,47 @@ VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
       report.problems.push_back(where + ": " + e.what());
     }
   }
+  // Levels of detail: each level's chunk files, checked as files and decoded to a valid mesh,
+  // and the face counts the manifest gives them.
+  for (size_t k = 0; k < m.lod.size(); ++k) {
+    const LodLevel& l = m.lod[k];
+    uint64_t faces = 0;
+    bool all_read = true;
+    for (size_t i = 0; i < l.chunks.size(); ++i) {
+      const ChunkInfo& info = l.chunks[i];
+      const std::string where = "level of detail " + str(k) + " chunk " + str(i);
+      const std::string file = path + "/" + info.file;
+      std::vector<uint8_t> bytes;
+      try {
+        bytes = store_io::read_file(file);
+      } catch (const IoError& e) {
+        report.problems.push_back(where + ": " + e.what());
+        all_read = false;
+        continue;
+      }
+      report.bytes_checked += bytes.size();
+      if (bytes.size() != info.file_bytes ||
+          xxhash64(bytes.data(), bytes.size()) != info.checksum) {
+        report.problems.push_back(where + ": size or checksum does not match the manifest (" +
+                                  file + ")");
+        all_read = false;
+        continue;
+      }
+      try {
+        ChunkFileReader r(std::move(bytes), file, info.id);
+        Chunk c = decode_chunk(r);
+        const TopologyCheck t = c.mesh.check_topology();
+        if (!t.ok()) report.problems.push_back(where + ": " + t.errors.front());
+        faces += c.mesh.n_faces();
+      } catch (const CorruptError& e) {
+        report.problems.push_back(where + ": " + e.what());
+        all_read = false;
+      }
+    }
+    if (all_read && faces != l.faces)
+      report.problems.push_back("level of detail " + str(k) + ": its chunks have " + str(faces) +
+                                " faces, the manifest says " + str(l.faces));
+  }
   tick(1);
   return report;
 }

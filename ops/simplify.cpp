@@ -21,6 +21,7 @@
 #include <functional>
 #include <map>
 #include <mutex>
+#include <numeric>
 #include <tuple>
 #include <unordered_map>
 
@@ -241,6 +242,10 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
                         const SimplifyOptions& opt) {
   const auto t0 = Clock::now();
   check_options(opt);
+  if (opt.keep_levels)
+    throw InvalidArgument(
+        "simplify: keep_levels keeps the passes' chunks in a store; this mesh is in memory "
+        "(import it into a store first)");
   if (mesh.has_garbage()) mesh.garbage_collection();
   if (movable && movable->size() != mesh.vertices_size())
     throw InvalidArgument("simplify: the selection has " + std::to_string(movable->size()) +
@@ -818,6 +823,10 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
 SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt) {
   const auto t0 = Clock::now();
   check_options(opt);
+  if (opt.keep_levels && !mesh.is_store())
+    throw InvalidArgument(
+        "simplify: keep_levels keeps the passes' chunks in a store; this mesh is in memory "
+        "(import it into a store first)");
   if (movable) {  // (the seam index only for this check: on a big store it is not small)
     auto ix = mesh.seam_index();
     if (movable->kind() != ElementKind::Vertex)
@@ -849,6 +858,13 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
   // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
   // goal is met within 1% or one chunk is left (or a pass gains nothing).
+  // The levels of detail: the input first (as it is, before the run marks any chunk), then
+  // each pass's result, each chunk pointing to the chunk that holds it next (the same chunk
+  // after a pass in place, its group after a regroup).
+  if (opt.keep_levels) {
+    mesh.clear_lod();
+    mesh.keep_lod_level(0.0, {});
+  }
   const Selection* sel = nullptr;
   if (movable) {
     mesh.for_each_chunk_mut([&](Chunk& ch) {
@@ -857,6 +873,15 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       for (Vertex v : ch.mesh.vertices()) p[v] = mk[v.idx()] ? 0 : 1;
     });
   }
+  std::vector<uint32_t> lod_parent;  // of the last level kept, per chunk: its chunk now
+  auto keep_level = [&] {
+    if (opt.keep_levels) mesh.keep_lod_level(res.max_error, std::move(lod_parent));
+  };
+  auto regrouped_parents = [&](const std::vector<uint32_t>& first) {
+    lod_parent.clear();
+    for (uint32_t g = 0; g + 1 < first.size(); ++g)
+      for (uint32_t c = first[g]; c < first[g + 1]; ++c) lod_parent.push_back(g);
+  };
   // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
   const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
   auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
@@ -877,6 +902,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       const uint32_t n = static_cast<uint32_t>(mesh.n_chunks());
       std::vector<PartitionNode> tree(1);
       tree[0].chunk = 0;
+      regrouped_parents({0, n});
       mesh.regroup(
           {0, n},
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
@@ -888,6 +914,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       ps.error_limit = opt.max_error;
       ps.seconds = since(pt);
       res.passes.push_back(ps);
+      keep_level();
       break;
     }
     // Else sibling chunks are merged after the first pass.
@@ -896,6 +923,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       const Manifest* man = mesh.manifest();
       std::vector<uint32_t> first = plan_groups(man ? man->partition : std::vector<PartitionNode>{},
                                                 static_cast<uint32_t>(mesh.n_chunks()), &tree);
+      regrouped_parents(first);
       mesh.regroup(
           first,
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
@@ -911,9 +939,14 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     uint64_t pass_goal = goal;
     if (aim_double && mesh.n_chunks() > 1 && fits(3 * goal) && mesh.n_faces() > 2 * goal)
       pass_goal = 2 * goal;
+    if (pass == 0) {  // (simplified in place: each chunk holds itself)
+      lod_parent.resize(mesh.n_chunks());
+      std::iota(lod_parent.begin(), lod_parent.end(), 0u);
+    }
     SimplifyPass ps = chunk_pass(mesh, sel, opt, {pass_goal, pass_goal == goal ? want.vertices : 0},
                                  pass_goal == goal, res, p);
     res.passes.push_back(ps);
+    keep_level();
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
     const bool met = want.vertices ? double(mesh.n_vertices()) <= 1.01 * double(want.vertices)
                                    : double(mesh.n_faces()) <= 1.01 * double(goal);

@@ -54,6 +54,12 @@ struct SimplifyOptions {
   /// Not done with the aspect ratio, edge length, normal deviation or Hausdorff guards (it
   /// would move vertices after they were checked).
   unsigned fit_iterations = 2;
+  /// Stores only: keep every pass's chunks as a level of the store's level-of-detail
+  /// hierarchy (ChunkedMesh::manifest()->lod; see LodLevel): level 0 the input, then each
+  /// pass's result, the last one the store's chunks; each level's chunks point to the chunk
+  /// that holds them at the next level. The levels' files cost disk, not time (links to the
+  /// files the passes write anyway). Levels kept by an earlier run are replaced.
+  bool keep_levels = false;
   /// Fraction done; false cancels (throws Cancelled, the mesh unchanged).
   ProgressFn progress;
 };

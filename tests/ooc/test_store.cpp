@@ -582,6 +582,16 @@ Manifest full_manifest() {
                   {ElementKind::Halfedge, "uv", PropertyType::Vec2},
                   {ElementKind::Edge, "crease", PropertyType::Double}};
   m.selections = {{"lasso 1", ElementKind::Face, "chunks/sel_lasso_1_00ff_g3.bin", 120, 77}};
+  LodLevel fine, coarse;
+  fine.faces = 16, fine.vertices = 20, fine.error = 0;
+  fine.chunks = m.chunks;
+  fine.chunks[0].file = "chunks/l0_c000000_g17.bin";
+  fine.chunks[1].file = "chunks/l0_c000001_g17.bin";
+  fine.parent = {0, 0};
+  coarse.faces = 8, coarse.vertices = 9, coarse.error = 0.1;
+  coarse.chunks = {m.chunks[0]};
+  coarse.chunks[0].file = "chunks/l1_c000000_g17.bin";
+  m.lod = {fine, coarse};
   return m;
 }
 
@@ -663,10 +673,49 @@ TEST(Manifest, JsonRoundTripEveryField) {
     EXPECT_EQ(b.properties[i].type, a.properties[i].type);
   }
   EXPECT_EQ(b.selections, a.selections);
+  ASSERT_EQ(b.lod.size(), a.lod.size());
+  for (size_t k = 0; k < a.lod.size(); ++k) {
+    EXPECT_EQ(b.lod[k].faces, a.lod[k].faces);
+    EXPECT_EQ(b.lod[k].vertices, a.lod[k].vertices);
+    EXPECT_TRUE(same_bits(b.lod[k].error, a.lod[k].error));
+    EXPECT_EQ(b.lod[k].parent, a.lod[k].parent);
+    ASSERT_EQ(b.lod[k].chunks.size(), a.lod[k].chunks.size());
+    for (size_t i = 0; i < a.lod[k].chunks.size(); ++i) {
+      EXPECT_EQ(b.lod[k].chunks[i].file, a.lod[k].chunks[i].file);
+      EXPECT_EQ(b.lod[k].chunks[i].checksum, a.lod[k].chunks[i].checksum);
+      EXPECT_EQ(b.lod[k].chunks[i].faces, a.lod[k].chunks[i].faces);
+    }
+  }
   // The checksum is a hex string.
   EXPECT_NE(manifest_to_json(a).find("\"fedcba9876543210\""), std::string::npos);
   // Writing again gives the same text.
   EXPECT_EQ(manifest_to_json(b), manifest_to_json(a));
+}
+
+TEST(Manifest, LevelsOfDetailAreOptionalAndMustHangTogether) {
+  Manifest m = full_manifest();
+  m.lod.clear();
+  const std::string plain = manifest_to_json(m);
+  EXPECT_EQ(plain.find("\"lod\""), std::string::npos);  // (as a store without levels was)
+  EXPECT_TRUE(manifest_from_json(plain, "m.json").lod.empty());
+  auto expect_bad = [&](Manifest bad, const std::string& says) {
+    try {
+      manifest_from_json(manifest_to_json(bad), "s.mps/manifest.json");
+      ADD_FAILURE() << says;
+    } catch (const FormatError& e) {
+      EXPECT_NE(std::string(e.what()).find(says), std::string::npos) << e.what();
+      EXPECT_EQ(e.file(), "s.mps/manifest.json");
+    }
+  };
+  Manifest bad = full_manifest();
+  bad.lod[0].parent = {0, 1};  // the coarser level has one chunk
+  expect_bad(bad, "'lod[0]': names parent 1 of 1 chunks");
+  bad = full_manifest();
+  bad.lod[0].parent = {0};
+  expect_bad(bad, "'lod[0]': has 1 parents for 2 chunks");
+  bad = full_manifest();
+  bad.lod[1].parent = {0};  // the last level has none
+  expect_bad(bad, "'lod[1]': has 1 parents for 1 chunks");
 }
 
 TEST(Manifest, NewerVersionMissingKeysAndBadJson) {

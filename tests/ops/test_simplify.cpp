@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <random>
 #include <set>
 
@@ -922,6 +923,152 @@ TEST(Simplify, TheVolumeCostKeepsAnOpenBorderAndAClosedSurface) {
     EXPECT_LT(e[1].symmetric.mean, 0.95 * e[0].symmetric.mean) << to_text(e[1]) << to_text(e[0]);
     EXPECT_LT(e[1].symmetric.max, 1.3 * e[0].symmetric.max) << to_text(e[1]) << to_text(e[0]);
   }
+}
+
+/// Edges used by one face only, of the faces of `chunks` welded by global id.
+size_t open_edges(const std::vector<const Chunk*>& chunks) {
+  std::map<std::pair<uint64_t, uint64_t>, int> uses;
+  for (const Chunk* c : chunks)
+    for (Face f : c->mesh.faces()) {
+      std::vector<uint64_t> g;
+      for (Vertex v : c->mesh.vertices(f)) g.push_back(c->global_ids[v.idx()]);
+      for (size_t i = 0; i < g.size(); ++i) {
+        const uint64_t a = g[i], b = g[(i + 1) % g.size()];
+        ++uses[{std::min(a, b), std::max(a, b)}];
+      }
+    }
+  size_t n = 0;
+  for (const auto& [e, k] : uses) n += k == 1;
+  return n;
+}
+
+TEST(Simplify, KeptLevelsOfDetailFormAHierarchyWithoutCracks) {
+  // a closed scan in 30 chunks, simplified to 5% under a budget that takes several passes,
+  // keeping the levels: the input, each pass, the result; every level closed, and a cut that
+  // takes one chunk's children from a finer level and the rest from the coarser one closed too
+  const HalfedgeMesh m = closed_scan(60000, 5);
+  const std::string ply = tmp("levels.ply");
+  save_mesh(m, ply);
+  const std::string store = import_store(ply, "levels.mps", 2000);
+  SimplifyOptions o;
+  o.ratio = 0.05;
+  o.keep_levels = true;
+  uint64_t faces_after = 0;
+  size_t passes = 0;
+  {
+    ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
+    ASSERT_GT(cm.n_chunks(), 20u);
+    const uint64_t faces_before = cm.n_faces();
+    const SimplifyResult r = simplify(cm, nullptr, o);
+    passes = r.passes.size();
+    ASSERT_GE(passes, 2u);
+    faces_after = cm.n_faces();
+    const std::vector<LodLevel>& lod = cm.manifest()->lod;
+    ASSERT_EQ(lod.size(), passes + 1);
+    EXPECT_EQ(lod.front().faces, faces_before);
+    EXPECT_EQ(lod.front().error, 0.0);
+    EXPECT_EQ(lod.back().faces, faces_after);
+    EXPECT_EQ(lod.back().chunks.size(), cm.n_chunks());
+    EXPECT_TRUE(lod.back().parent.empty());
+    for (size_t k = 0; k + 1 < lod.size(); ++k) {
+      SCOPED_TRACE("level " + std::to_string(k));
+      EXPECT_LE(lod[k + 1].faces, lod[k].faces);
+      EXPECT_GE(lod[k + 1].error, lod[k].error);
+      EXPECT_EQ(lod[k + 1].faces, r.passes[k].faces_after);
+      ASSERT_EQ(lod[k].parent.size(), lod[k].chunks.size());
+      std::vector<int> children(lod[k + 1].chunks.size(), 0);
+      for (uint32_t p : lod[k].parent) ++children.at(p);
+      for (int c : children) EXPECT_GE(c, 1);
+    }
+    // every level from its own files: valid chunks, its face count, closed; the mixed cuts
+    std::vector<std::vector<Chunk>> levels(lod.size());
+    for (uint32_t k = 0; k < lod.size(); ++k) {
+      uint64_t faces = 0;
+      std::vector<const Chunk*> all;
+      for (uint32_t i = 0; i < lod[k].chunks.size(); ++i)
+        levels[k].push_back(cm.read_lod_chunk(k, i));
+      for (const Chunk& c : levels[k]) {
+        EXPECT_TRUE(c.mesh.check_topology().ok());
+        faces += c.mesh.n_faces();
+        all.push_back(&c);
+      }
+      EXPECT_EQ(faces, lod[k].faces) << k;
+      EXPECT_EQ(open_edges(all), 0u) << "level " << k;
+    }
+    for (uint32_t k = 0; k + 1 < lod.size(); ++k)
+      for (uint32_t g = 0; g < lod[k + 1].chunks.size(); ++g) {
+        std::vector<const Chunk*> cut;
+        for (uint32_t i = 0; i < lod[k].chunks.size(); ++i)
+          if (lod[k].parent[i] == g) cut.push_back(&levels[k][i]);
+        for (uint32_t j = 0; j < lod[k + 1].chunks.size(); ++j)
+          if (j != g) cut.push_back(&levels[k + 1][j]);
+        EXPECT_EQ(open_edges(cut), 0u)
+            << "chunk " << g << " of level " << k + 1 << " replaced by its children";
+      }
+    {  // (the check sees a hole: a chunk's children without one of them)
+      std::vector<const Chunk*> cut;
+      const uint32_t k = 0, g = lod[0].parent[0];
+      bool skipped = false;
+      for (uint32_t i = 0; i < lod[k].chunks.size(); ++i)
+        if (lod[k].parent[i] == g) {
+          if (skipped) cut.push_back(&levels[k][i]);
+          skipped = true;
+        }
+      for (uint32_t j = 0; j < lod[k + 1].chunks.size(); ++j)
+        if (j != g) cut.push_back(&levels[k + 1][j]);
+      EXPECT_GT(open_edges(cut), 0u);
+    }
+    EXPECT_THROW(cm.read_lod_chunk(uint32_t(lod.size()), 0), InvalidArgument);
+    cm.commit();
+  }
+  {  // committed: the levels survive reopening and garbage collection
+    Store st = Store::open(store);
+    st.collect_garbage();
+    ASSERT_EQ(st.manifest().lod.size(), passes + 1);
+    for (uint32_t k = 0; k < st.manifest().lod.size(); ++k)
+      for (uint32_t i = 0; i < st.manifest().lod[k].chunks.size(); ++i)
+        EXPECT_NO_THROW(st.read_level_chunk(k, i));
+  }
+  EXPECT_TRUE(verify_store(store).ok());
+  {  // a flipped byte in a level's file is found and named
+    const std::string f = store + "/" + Store::open(store).manifest().lod[0].chunks[0].file;
+    std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
+    io.seekg(100);
+    char ch = 0;
+    io.read(&ch, 1);
+    ch = char(ch ^ 0x20);
+    io.seekp(100);
+    io.write(&ch, 1);
+    io.close();
+    const VerifyReport v = verify_store(store);
+    ASSERT_EQ(v.problems.size(), 1u);
+    EXPECT_NE(v.problems[0].find("level of detail 0 chunk 0: size or checksum"), std::string::npos)
+        << v.problems[0];
+    io.open(f, std::ios::in | std::ios::out | std::ios::binary);
+    ch = char(ch ^ 0x20);
+    io.seekp(100);
+    io.write(&ch, 1);
+  }
+  EXPECT_TRUE(verify_store(store).ok());
+  {  // a run without keep_levels leaves them; one with replaces them
+    ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
+    o.ratio = 0.5;
+    o.keep_levels = false;
+    simplify(cm, nullptr, o);
+    EXPECT_EQ(cm.manifest()->lod.size(), passes + 1);
+    o.keep_levels = true;
+    simplify(cm, nullptr, o);
+    ASSERT_GE(cm.manifest()->lod.size(), 2u);
+    EXPECT_EQ(cm.manifest()->lod.back().faces, cm.n_faces());
+  }
+  // in memory there is no store to keep levels in
+  HalfedgeMesh copy = m;
+  EXPECT_THROW(simplify(copy, nullptr, o), InvalidArgument);
+  ChunkedMesh in_memory = ChunkedMesh::from_mesh(m);
+  EXPECT_THROW(simplify(in_memory, nullptr, o), InvalidArgument);
+  EXPECT_EQ(in_memory.n_faces(), m.n_faces());
+  fs::remove_all(store);
+  fs::remove(ply);
 }
 
 TEST(Simplify, AStoreThatFitsTheBudgetIsSimplifiedAsOneChunk) {
