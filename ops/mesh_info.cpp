@@ -169,6 +169,11 @@ std::string to_json(const MeshInfo& i) {
     o << ", \"compression_ratio\": "
       << json_number(i.file_bytes ? double(i.raw_bytes) / double(i.file_bytes) : 0.0);
     o << ", \"generation\": " << i.generation;
+    o << ", \"lod_levels\": [";
+    for (size_t k = 0; k < i.lod_levels.size(); ++k)
+      o << (k ? ", " : "") << "{\"faces\": " << i.lod_levels[k].first
+        << ", \"chunks\": " << i.lod_levels[k].second << "}";
+    o << "]";
   }
   o << ", \"seconds\": " << json_number(i.seconds);
   o << ", \"peak_rss_bytes\": " << i.peak_rss_bytes;
@@ -242,6 +247,13 @@ std::string to_text(const MeshInfo& i) {
                   i.file_bytes ? double(i.raw_bytes) / double(i.file_bytes) : 0.0);
     row("store", buf);
     row("generation", n(i.generation));
+    if (!i.lod_levels.empty()) {
+      std::string l = n(i.lod_levels.size()) + ":";
+      for (size_t k = 0; k < i.lod_levels.size(); ++k)
+        l += (k ? ", " : " ") + n(i.lod_levels[k].first) + " faces in " +
+             n(i.lod_levels[k].second) + (i.lod_levels[k].second == 1 ? " chunk" : " chunks");
+      row("levels of detail", l);
+    }
   }
   for (auto& w : i.warnings) row("warning", w);
   std::snprintf(buf, sizeof buf, "%.3f s, peak memory %s", i.seconds,

@@ -55,6 +55,8 @@ struct MeshInfo {
   uint64_t seam_vertices = 0;
   uint64_t raw_bytes = 0;  ///< chunk sections before compression
   uint64_t generation = 0;
+  /// Levels of detail the store keeps (see LodLevel), finest first: (faces, chunks) of each.
+  std::vector<std::pair<uint64_t, uint64_t>> lod_levels;
   uint64_t file_bytes = 0;
   double seconds = 0;
   uint64_t peak_rss_bytes = 0;

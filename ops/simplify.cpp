@@ -861,10 +861,9 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   // The levels of detail: the input first (as it is, before the run marks any chunk), then
   // each pass's result, each chunk pointing to the chunk that holds it next (the same chunk
   // after a pass in place, its group after a regroup).
-  if (opt.keep_levels) {
-    mesh.clear_lod();
-    mesh.keep_lod_level(0.0, {});
-  }
+  // (levels kept by an earlier run lead to chunks this run replaces: they go either way)
+  if (mesh.is_store()) mesh.clear_lod();
+  if (opt.keep_levels) mesh.keep_lod_level(0.0, {});
   const Selection* sel = nullptr;
   if (movable) {
     mesh.for_each_chunk_mut([&](Chunk& ch) {
@@ -886,6 +885,14 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
   auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
   bool aim_double = true;
+  // (a run that fails or is cancelled keeps no levels: the last would not be the chunks)
+  struct DropLevelsUnlessDone {
+    ChunkedMesh& mesh;
+    bool armed;
+    ~DropLevelsUnlessDone() {
+      if (armed) mesh.clear_lod();
+    }
+  } levels_guard{mesh, opt.keep_levels};
   for (int pass = 0; pass < 64; ++pass) {
     ProgressFn p;
     if (opt.progress) {
@@ -956,6 +963,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       aim_double = false;            // the chunks stall above twice the goal: aim at the goal
     }
   }
+  levels_guard.armed = false;
   if (movable)
     mesh.for_each_chunk_mut([&](Chunk& ch) { ch.mesh.remove_vertex_property(kLockProperty); });
   res.faces_after = mesh.n_faces();

@@ -58,7 +58,8 @@ struct SimplifyOptions {
   /// hierarchy (ChunkedMesh::manifest()->lod; see LodLevel): level 0 the input, then each
   /// pass's result, the last one the store's chunks; each level's chunks point to the chunk
   /// that holds them at the next level. The levels' files cost disk, not time (links to the
-  /// files the passes write anyway). Levels kept by an earlier run are replaced.
+  /// files the passes write anyway). Levels kept by an earlier run go (with this set or
+  /// not: the run replaces the chunks they lead to); other changes leave them as they were.
   bool keep_levels = false;
   /// Fraction done; false cancels (throws Cancelled, the mesh unchanged).
   ProgressFn progress;

@@ -24,6 +24,7 @@ MeshInfo store_info(const std::string& store_path, uint64_t budget, const Progre
   info.format = "meshpipe-store v" + std::to_string(man.format_version);
   info.precision = man.precision;
   info.generation = man.generation;
+  for (const LodLevel& l : man.lod) info.lod_levels.emplace_back(l.faces, l.chunks.size());
   info.vertices = man.vertices;
   info.faces = man.faces;
   info.edges = man.edges;

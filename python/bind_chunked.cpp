@@ -952,6 +952,40 @@ void bind_chunked_class(py::module_& m) {
       },
       "Write the changed chunks and publish them as a new generation of the store (atomic).");
   c.def(
+      "lod_levels",
+      [](const PyChunked& p) {
+        py::list out;
+        const Manifest* man = p.mesh->manifest();
+        if (!man) return out;
+        for (const LodLevel& l : man->lod) {
+          py::dict d;
+          d["faces"] = l.faces;
+          d["vertices"] = l.vertices;
+          d["error"] = l.error;
+          d["chunks"] = l.chunks.size();
+          d["parent"] = l.parent;
+          out.append(d);
+        }
+        return out;
+      },
+      "The levels of detail a simplify(..., keep_levels=True) kept, finest first: per level a\n"
+      "dict of faces, vertices, error (the largest collapse error so far), chunks (their\n"
+      "number) and parent (per chunk, its chunk at the next level; empty on the last). Any\n"
+      "cut through the levels (a chunk, or all its children one level finer) is crack-free.\n"
+      "An in-memory mesh has none.");
+  c.def(
+      "lod_chunk",
+      [](const PyChunked& p, uint32_t level, uint32_t index) {
+        Chunk ch;
+        {
+          py::gil_scoped_release r;
+          ch = p.mesh->read_lod_chunk(level, index);
+        }
+        return py::cast(std::move(ch.mesh));
+      },
+      py::arg("level"), py::arg("index"),
+      "Chunk `index` of level `level` (see lod_levels()) as a Mesh, read from its file.");
+  c.def(
       "export",
       [](PyChunked& p, const std::string& out) {
         ExportOptions o;
@@ -1084,8 +1118,9 @@ void bind_simplification(py::module_& m) {
       [](py::object mesh, py::object selection, uint64_t n_vertices, double aspect_ratio,
          double edge_length, unsigned max_valence, double normal_deviation, double hausdorff_error,
          uint64_t n_faces, double ratio, double max_error, bool lock_boundary,
-         unsigned fit_iterations, const std::string& cost) {
+         unsigned fit_iterations, const std::string& cost, bool keep_levels) {
         SimplifyOptions o;
+        o.keep_levels = keep_levels;
         o.n_vertices = n_vertices;
         o.aspect_ratio = aspect_ratio;
         o.edge_length = edge_length;
@@ -1138,10 +1173,11 @@ void bind_simplification(py::module_& m) {
       py::arg("aspect_ratio") = 0.0, py::arg("edge_length") = 0.0, py::arg("max_valence") = 0,
       py::arg("normal_deviation") = 0.0, py::arg("hausdorff_error") = 0.0, py::arg("n_faces") = 0,
       py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
-      py::arg("fit_iterations") = 2, py::arg("cost") = "volume",
+      py::arg("fit_iterations") = 2, py::arg("cost") = "volume", py::arg("keep_levels") = false,
       "simplify(mesh, selection=None, n_vertices=0, aspect_ratio=0, edge_length=0,\n"
       "         max_valence=0, normal_deviation=0, hausdorff_error=0, n_faces=0, ratio=0,\n"
-      "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume')\n"
+      "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume',\n"
+      "         keep_levels=False)\n"
       "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
       "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
       "ratio (default half the faces); max_error stops earlier. n_vertices counts every vertex\n"
@@ -1151,6 +1187,8 @@ void bind_simplification(py::module_& m) {
       "vertices to fit the input surface at the end (0 = off; not with the guards).\n"
       "cost: 'volume' (Lindstrom-Turk's memoryless volume cost with a share of the input's\n"
       "quadrics: the lowest mean error) or 'quadric' (Garland-Heckbert alone: faster).\n"
+      "keep_levels (stores): keep the input and every pass as levels of detail in the store\n"
+      "(ChunkedMesh.lod_levels(), lod_chunk()).\n"
       "Returns faces/vertices before and after, target_faces / target_vertices and\n"
       "target_met, the largest collapse error, time and per-pass figures.");
 }

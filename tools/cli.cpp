@@ -61,7 +61,7 @@ const char* kUsage =
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
     "           [--lock-boundary] [--fit N] [--cost volume|quadric] [--memory SIZE]\n"
-    "           [--tmp DIR]\n"
+    "           [--tmp DIR] [--keep-levels]\n"
     "      edge-collapse simplification; IN and OUT are both files or both stores (a store is\n"
     "      simplified chunk by chunk within SIZE, seams locked and then regrouped; a file too\n"
     "      big for SIZE goes through a temporary store in DIR, default beside OUT); --fit N\n"
@@ -69,7 +69,8 @@ const char* kUsage =
     "      --cost: the memoryless volume cost (default, lowest mean error) or the input's\n"
     "      quadrics alone (faster); --vertices counts every vertex of the result, those\n"
     "      no face uses too (kept); says so if it stops above the target (the error\n"
-    "      limit, or no collapse the locks and guards allow)\n"
+    "      limit, or no collapse the locks and guards allow); --keep-levels (stores): the\n"
+    "      output store keeps the input and every pass as levels of detail (info lists them)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
     "      Metro-style symmetric surface distance between two files or stores: max\n"
     "      (Hausdorff), mean and RMS, absolute and as % of the bounding-box diagonal;\n"
@@ -392,7 +393,7 @@ SimplifyResult simplify_store(const std::string& path, uint64_t budget, const Si
 int cmd_simplify(int argc, char** argv) {
   Args a = parse(argc, argv, 2,
                  {"ratio", "faces", "vertices", "max-error", "fit", "cost", "memory", "tmp"},
-                 {"lock-boundary", "stats"});
+                 {"lock-boundary", "stats", "keep-levels"});
   if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
   const std::string &in = a.positional[0], &out = a.positional[1];
   SimplifyOptions o;
@@ -405,6 +406,11 @@ int cmd_simplify(int argc, char** argv) {
     throw UsageError("simplify needs a target: --ratio, --faces, --vertices or --max-error");
   if (o.max_error && !o.ratio && !o.n_faces && !o.n_vertices) o.n_faces = 1;
   o.lock_boundary = a.options.count("lock-boundary") > 0;
+  o.keep_levels = a.options.count("keep-levels") > 0;
+  if (o.keep_levels && !is_store_dir(in))
+    throw UsageError(
+        "simplify: --keep-levels keeps the levels in the output store: IN and OUT must be "
+        "stores (import first)");
   if (a.options.count("cost")) {
     const std::string& c = a.options["cost"];
     if (c == "volume")
@@ -490,6 +496,9 @@ int cmd_simplify(int argc, char** argv) {
         "  pass %zu: %llu chunks, %llu -> %llu faces, error budget %.6g, %.2f s\n", i + 1,
         (unsigned long long)r.passes[i].chunks, (unsigned long long)r.passes[i].faces_before,
         (unsigned long long)r.passes[i].faces_after, r.passes[i].error_limit, r.passes[i].seconds);
+  if (o.keep_levels)
+    std::printf("  kept %zu levels of detail in %s (the input and each pass)\n",
+                r.passes.size() + 1, out.c_str());
   // (--max-error alone aims at 1 face: the limit is the target then)
   const bool error_only = o.max_error > 0 && o.n_faces == 1 && !a.options.count("faces");
   if (!r.target_met() && !error_only) {

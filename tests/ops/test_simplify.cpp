@@ -1050,16 +1050,28 @@ TEST(Simplify, KeptLevelsOfDetailFormAHierarchyWithoutCracks) {
     io.write(&ch, 1);
   }
   EXPECT_TRUE(verify_store(store).ok());
-  {  // a run without keep_levels leaves them; one with replaces them
+  {  // a run with keep_levels replaces them; one without drops them (they led to the chunks
+     // it replaces)
     ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
     o.ratio = 0.5;
-    o.keep_levels = false;
-    simplify(cm, nullptr, o);
-    EXPECT_EQ(cm.manifest()->lod.size(), passes + 1);
-    o.keep_levels = true;
     simplify(cm, nullptr, o);
     ASSERT_GE(cm.manifest()->lod.size(), 2u);
+    EXPECT_EQ(cm.manifest()->lod.front().faces, faces_after);
     EXPECT_EQ(cm.manifest()->lod.back().faces, cm.n_faces());
+    o.keep_levels = false;
+    simplify(cm, nullptr, o);
+    EXPECT_TRUE(cm.manifest()->lod.empty());
+    o.keep_levels = true;
+  }
+  {  // a cancelled run keeps no levels (the last would not be the chunks)
+    import_store(ply, "levels.mps", 2000);
+    ChunkedMesh cm = ChunkedMesh::open(store, 8 << 20);
+    o.ratio = 0.05;
+    int calls = 0;
+    o.progress = [&](double) { return ++calls < 3; };
+    EXPECT_THROW(simplify(cm, nullptr, o), Cancelled);
+    EXPECT_TRUE(cm.manifest()->lod.empty());
+    o.progress = {};
   }
   // in memory there is no store to keep levels in
   HalfedgeMesh copy = m;

@@ -115,6 +115,57 @@ def test_a_non_finite_position_is_refused_and_the_mesh_kept():
     assert np.isfinite(np.asarray(mesh.points())).all()
 
 
+def wavy_grid(n):
+    xs, ys = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    pts = np.c_[xs.ravel(), ys.ravel(), 2.0 * np.sin(0.2 * xs.ravel()) * np.cos(0.15 * ys.ravel())]
+    a = (np.arange(n - 1)[None, :] + n * np.arange(n - 1)[:, None]).ravel()
+    tris = np.r_[np.c_[a, a + 1, a + n + 1], np.c_[a, a + n + 1, a + n]]
+    return mp.triangle_mesh(pts, tris)
+
+
+def test_a_store_keeps_its_passes_as_levels_of_detail(tmp_path):
+    ply, store = str(tmp_path / "g.ply"), str(tmp_path / "g.mps")
+    mp.save(wavy_grid(120), ply)
+    mp.import_mesh(ply, store, chunk_faces=1000)
+    mesh = mp.open(store, memory="4M")
+    faces_before = mesh.n_faces()
+    r = mp.MeshSimplification.simplify(mesh, ratio=0.05, keep_levels=True)
+    levels = mesh.lod_levels()
+    assert len(r["passes"]) >= 2 and len(levels) == len(r["passes"]) + 1
+    assert levels[0]["faces"] == faces_before and levels[0]["error"] == 0
+    assert levels[-1]["faces"] == mesh.n_faces() and levels[-1]["parent"] == []
+    assert levels[-1]["chunks"] == mesh.n_chunks()
+    for fine, coarse in zip(levels, levels[1:]):
+        assert coarse["faces"] <= fine["faces"] and coarse["error"] >= fine["error"]
+        assert len(fine["parent"]) == fine["chunks"]
+        assert set(fine["parent"]) == set(range(coarse["chunks"]))  # every chunk has children
+    for k, level in enumerate(levels):
+        parts = [mesh.lod_chunk(k, i) for i in range(level["chunks"])]
+        assert all(p.is_valid_topology() for p in parts)
+        assert sum(p.n_faces() for p in parts) == level["faces"]
+    with pytest.raises(ValueError, match="level"):
+        mesh.lod_chunk(len(levels), 0)
+    mesh.commit()
+    assert [lv["faces"] for lv in mp.open(store).lod_levels()] == [lv["faces"] for lv in levels]
+    with pytest.raises(ValueError, match="keep_levels"):  # in memory: nowhere to keep them
+        mp.MeshSimplification.simplify(wavy_grid(20), ratio=0.5, keep_levels=True)
+    # the CLI: store to store, the levels listed by info; files have no store to keep them in
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    out = str(tmp_path / "o.mps")
+    r = subprocess.run([exe, "simplify", store, out, "--ratio", "0.5", "--memory", "4M",
+                        "--keep-levels"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    n = len(mp.open(out).lod_levels())
+    assert n >= 2 and f"kept {n} levels of detail" in r.stdout
+    r = subprocess.run([exe, "info", out], capture_output=True, text=True)
+    assert r.returncode == 0 and f"levels of detail       {n}:" in r.stdout, r.stdout
+    r = subprocess.run([exe, "verify", out], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run([exe, "simplify", ply, str(tmp_path / "x.ply"), "--ratio", "0.5",
+                        "--keep-levels"], capture_output=True, text=True)
+    assert r.returncode == 2 and "--keep-levels" in r.stderr
+
+
 @needs_bunny
 def test_cli_simplify_and_compare(tmp_path):
     exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
