@@ -378,7 +378,8 @@ void ChunkedMesh::commit() {
   impl_->store->commit();
 }
 
-void ChunkedMesh::keep_lod_level(double error, std::vector<uint32_t> parent_of_previous) {
+void ChunkedMesh::keep_lod_level(double error, std::vector<uint32_t> parent_of_previous,
+                                 const std::vector<double>& chunk_error) {
   if (!impl_->store)
     throw InvalidArgument("keep_lod_level: an in-memory mesh has no store to keep levels in");
   Store& st = *impl_->store;
@@ -393,8 +394,17 @@ void ChunkedMesh::keep_lod_level(double error, std::vector<uint32_t> parent_of_p
     if (p >= n)
       throw InvalidArgument("keep_lod_level: parent " + std::to_string(p) + " of " +
                             std::to_string(n) + " chunks");
+  if (!chunk_error.empty() && chunk_error.size() != n)
+    throw InvalidArgument("keep_lod_level: " + std::to_string(chunk_error.size()) + " errors for " +
+                          std::to_string(n) + " chunks");
   impl_->cache->flush();
   LodLevel level;
+  level.chunk_error.assign(n, 0.0);
+  for (uint32_t c = 0; c < chunk_error.size(); ++c) level.chunk_error[c] = chunk_error[c];
+  if (!lod.empty())
+    for (size_t c = 0; c < parent_of_previous.size(); ++c)
+      level.chunk_error[parent_of_previous[c]] =
+          std::max(level.chunk_error[parent_of_previous[c]], lod.back().chunk_error[c]);
   level.faces = n_faces();
   level.vertices = n_vertices();
   level.error = error;

@@ -99,8 +99,12 @@ class ChunkedMesh {
   /// @param error                see LodLevel::error
   /// @param parent_of_previous  per chunk of the level kept before: its chunk now (empty for
   ///                             the first level)
-  /// @throws InvalidArgument for an in-memory mesh, or parents that do not fit the levels
-  void keep_lod_level(double error, std::vector<uint32_t> parent_of_previous);
+  /// @param chunk_error         per chunk: the largest error of what made it from the level
+  ///                             before (empty: 0); the level keeps the larger of this and its
+  ///                             children's (LodLevel::chunk_error)
+  /// @throws InvalidArgument for an in-memory mesh, or parents or errors that do not fit
+  void keep_lod_level(double error, std::vector<uint32_t> parent_of_previous,
+                      const std::vector<double>& chunk_error = {});
   /// Drop the kept levels of detail (their files go at the next collect_garbage()).
   void clear_lod();
   /// Chunk `index` of level `level` of the LOD hierarchy, read from its file.

@@ -301,10 +301,13 @@ std::string manifest_to_json(const Manifest& m) {
     for (auto& l : m.lod) {
       json cs = json::array();
       for (auto& c : l.chunks) cs.push_back(chunk_json(c));
+      json ce = json::array();
+      for (double e : l.chunk_error) ce.push_back(num(e));
       levels.push_back({{"faces", l.faces},
                         {"vertices", l.vertices},
                         {"error", num(l.error)},
                         {"chunks", cs},
+                        {"chunk_error", ce},
                         {"parent", l.parent}});
     }
     j["lod"] = levels;
@@ -408,6 +411,12 @@ Manifest manifest_from_json(const std::string& text, const std::string& where) {
       Node cs = n["chunks"];
       l.chunks.resize(cs.size());
       for (size_t i = 0; i < l.chunks.size(); ++i) read_chunk_info(cs.at(i), l.chunks[i]);
+      Node es = n["chunk_error"];
+      l.chunk_error.resize(es.size());
+      for (size_t i = 0; i < l.chunk_error.size(); ++i) l.chunk_error[i] = es.at(i).dbl();
+      if (l.chunk_error.size() != l.chunks.size())
+        es.fail("has " + std::to_string(l.chunk_error.size()) + " entries for " +
+                std::to_string(l.chunks.size()) + " chunks");
       Node ps = n["parent"];
       l.parent.resize(ps.size());
       for (size_t i = 0; i < l.parent.size(); ++i) l.parent[i] = ps.at(i).u32();

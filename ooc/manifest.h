@@ -78,7 +78,11 @@ struct LodLevel {
   /// units); 0 for the input.
   double error = 0;
   std::vector<ChunkInfo> chunks;  ///< its chunks (files of their own: chunks/l<k>_...)
-  std::vector<uint32_t> parent;   ///< per chunk: its chunk at the next level (empty on the last)
+  /// Per chunk: the largest collapse error that made it, from the input up (at least its
+  /// children's: it grows towards the root), in the mesh's units; 0 on the input level. What
+  /// a viewer compares with the screen-space error it allows.
+  std::vector<double> chunk_error;
+  std::vector<uint32_t> parent;  ///< per chunk: its chunk at the next level (empty on the last)
 };
 
 /// Everything in manifest.json.

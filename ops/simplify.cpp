@@ -689,7 +689,8 @@ constexpr uint32_t kCurveChunks = 64, kCurveSample = 16;
 /// when there is one chunk (it is the whole mesh then).
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
                         const Target& aim_at, bool final_aim, SimplifyResult& res,
-                        const ProgressFn& progress) {
+                        const ProgressFn& progress, std::vector<double>& chunk_error) {
+  chunk_error.assign(mesh.n_chunks(), 0.0);
   const uint64_t goal = aim_at.faces;
   const auto pt = Clock::now();
   SimplifyPass pass;
@@ -702,6 +703,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
           qem::Output o = simplify_chunk(ch, movable, opt, aim_at, opt.max_error, false, true);
           res.collapses += o.collapses;
           res.max_error = std::max(res.max_error, o.max_error);
+          chunk_error[ch.id] = o.max_error;
         },
         progress);
     rematch(mesh);
@@ -806,6 +808,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
         qem::Output o = simplify_chunk(ch, movable, opt, {target, 0}, limit, false, true,
                                        st.empty() ? nullptr : &st);
         collapses += o.collapses;
+        chunk_error[ch.id] = o.max_error;
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);
       },
@@ -873,8 +876,9 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     });
   }
   std::vector<uint32_t> lod_parent;  // of the last level kept, per chunk: its chunk now
+  std::vector<double> pass_error;    // per chunk: the largest error of the last pass's collapses
   auto keep_level = [&] {
-    if (opt.keep_levels) mesh.keep_lod_level(res.max_error, std::move(lod_parent));
+    if (opt.keep_levels) mesh.keep_lod_level(res.max_error, std::move(lod_parent), pass_error);
   };
   auto regrouped_parents = [&](const std::vector<uint32_t>& first) {
     lod_parent.clear();
@@ -913,7 +917,12 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       mesh.regroup(
           {0, n},
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
-            return simplify_merged(ms, g, opt, want, res);
+            SimplifyResult one;
+            Chunk c = simplify_merged(ms, g, opt, want, one);
+            res.collapses += one.collapses;
+            res.max_error = std::max(res.max_error, one.max_error);
+            pass_error.assign(1, one.max_error);
+            return c;
           },
           tree, p);
       rematch(mesh);
@@ -951,7 +960,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       std::iota(lod_parent.begin(), lod_parent.end(), 0u);
     }
     SimplifyPass ps = chunk_pass(mesh, sel, opt, {pass_goal, pass_goal == goal ? want.vertices : 0},
-                                 pass_goal == goal, res, p);
+                                 pass_goal == goal, res, p, pass_error);
     res.passes.push_back(ps);
     keep_level();
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next

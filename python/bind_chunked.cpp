@@ -964,13 +964,16 @@ void bind_chunked_class(py::module_& m) {
           d["error"] = l.error;
           d["chunks"] = l.chunks.size();
           d["parent"] = l.parent;
+          d["chunk_error"] = l.chunk_error;
           out.append(d);
         }
         return out;
       },
       "The levels of detail a simplify(..., keep_levels=True) kept, finest first: per level a\n"
       "dict of faces, vertices, error (the largest collapse error so far), chunks (their\n"
-      "number) and parent (per chunk, its chunk at the next level; empty on the last). Any\n"
+      "number), chunk_error (per chunk: the largest collapse error that made it, at least\n"
+      "its children's) and parent (per chunk, its chunk at the next level; empty on the\n"
+      "last). Any\n"
       "cut through the levels (a chunk, or all its children one level finer) is crack-free.\n"
       "An in-memory mesh has none.");
   c.def(

@@ -588,9 +588,11 @@ Manifest full_manifest() {
   fine.chunks[0].file = "chunks/l0_c000000_g17.bin";
   fine.chunks[1].file = "chunks/l0_c000001_g17.bin";
   fine.parent = {0, 0};
+  fine.chunk_error = {0.0, 0.0};
   coarse.faces = 8, coarse.vertices = 9, coarse.error = 0.1;
   coarse.chunks = {m.chunks[0]};
   coarse.chunks[0].file = "chunks/l1_c000000_g17.bin";
+  coarse.chunk_error = {0.30000000000000004};
   m.lod = {fine, coarse};
   return m;
 }
@@ -679,6 +681,9 @@ TEST(Manifest, JsonRoundTripEveryField) {
     EXPECT_EQ(b.lod[k].vertices, a.lod[k].vertices);
     EXPECT_TRUE(same_bits(b.lod[k].error, a.lod[k].error));
     EXPECT_EQ(b.lod[k].parent, a.lod[k].parent);
+    ASSERT_EQ(b.lod[k].chunk_error.size(), a.lod[k].chunk_error.size());
+    for (size_t i = 0; i < a.lod[k].chunk_error.size(); ++i)
+      EXPECT_TRUE(same_bits(b.lod[k].chunk_error[i], a.lod[k].chunk_error[i]));
     ASSERT_EQ(b.lod[k].chunks.size(), a.lod[k].chunks.size());
     for (size_t i = 0; i < a.lod[k].chunks.size(); ++i) {
       EXPECT_EQ(b.lod[k].chunks[i].file, a.lod[k].chunks[i].file);
@@ -716,6 +721,9 @@ TEST(Manifest, LevelsOfDetailAreOptionalAndMustHangTogether) {
   bad = full_manifest();
   bad.lod[1].parent = {0};  // the last level has none
   expect_bad(bad, "'lod[1]': has 1 parents for 1 chunks");
+  bad = full_manifest();
+  bad.lod[1].chunk_error = {};
+  expect_bad(bad, "'lod[1].chunk_error': has 0 entries for 1 chunks");
 }
 
 TEST(Manifest, NewerVersionMissingKeysAndBadJson) {

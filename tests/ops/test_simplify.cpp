@@ -979,7 +979,15 @@ TEST(Simplify, KeptLevelsOfDetailFormAHierarchyWithoutCracks) {
       std::vector<int> children(lod[k + 1].chunks.size(), 0);
       for (uint32_t p : lod[k].parent) ++children.at(p);
       for (int c : children) EXPECT_GE(c, 1);
+      // a chunk's error is at least its children's, and some chunk's is the level's
+      ASSERT_EQ(lod[k + 1].chunk_error.size(), lod[k + 1].chunks.size());
+      for (size_t c = 0; c < lod[k].parent.size(); ++c)
+        EXPECT_GE(lod[k + 1].chunk_error[lod[k].parent[c]], lod[k].chunk_error[c]);
+      EXPECT_EQ(*std::max_element(lod[k + 1].chunk_error.begin(), lod[k + 1].chunk_error.end()),
+                lod[k + 1].error);
     }
+    EXPECT_EQ(lod.back().error, r.max_error);
+    for (double e : lod.front().chunk_error) EXPECT_EQ(e, 0.0);
     // every level from its own files: valid chunks, its face count, closed; the mixed cuts
     std::vector<std::vector<Chunk>> levels(lod.size());
     for (uint32_t k = 0; k < lod.size(); ++k) {

@@ -139,6 +139,8 @@ def test_a_store_keeps_its_passes_as_levels_of_detail(tmp_path):
         assert coarse["faces"] <= fine["faces"] and coarse["error"] >= fine["error"]
         assert len(fine["parent"]) == fine["chunks"]
         assert set(fine["parent"]) == set(range(coarse["chunks"]))  # every chunk has children
+        for c, p in enumerate(fine["parent"]):  # errors grow towards the root
+            assert coarse["chunk_error"][p] >= fine["chunk_error"][c]
     for k, level in enumerate(levels):
         parts = [mesh.lod_chunk(k, i) for i in range(level["chunks"])]
         assert all(p.is_valid_topology() for p in parts)
