@@ -859,14 +859,14 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   // again; the last, on one chunk, aims at the vertices themselves)
   auto goal_now = [&] { return faces_for(want, mesh.n_faces(), mesh.n_vertices()); };
   if (opt.progress && !opt.progress(0.0)) throw Cancelled();
-  // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
-  // goal is met within 1% or one chunk is left (or a pass gains nothing).
   // The levels of detail: the input first (as it is, before the run marks any chunk), then
   // each pass's result, each chunk pointing to the chunk that holds it next (the same chunk
   // after a pass in place, its group after a regroup).
   // (levels kept by an earlier run lead to chunks this run replaces: they go either way)
   if (mesh.is_store()) mesh.clear_lod();
   if (opt.keep_levels) mesh.keep_lod_level(0.0, {});
+  // Passes: all chunks with seams locked; then sibling chunks merged, and again, until the
+  // goal is met within 1% or one chunk is left (or a pass gains nothing).
   const Selection* sel = nullptr;
   if (movable) {
     mesh.for_each_chunk_mut([&](Chunk& ch) {
