@@ -5,6 +5,7 @@
 // memory stays at one decoded chunk plus the seams of the whole store.
 #include <algorithm>
 #include <numeric>
+#include <optional>
 
 #include "core/selection.h"
 #include "ooc/chunk_codec.h"
@@ -278,6 +279,28 @@ void cross_check(uint32_t c, const std::vector<SeamSummary>& all, Reporter& rep)
   }
 }
 
+/// The bytes of `file` (relative to the store at `path`) if they are what the manifest says
+/// (`size` bytes, xxHash64 `checksum`); else none, and a problem "<where>: ..." reported.
+std::optional<std::vector<uint8_t>> read_listed(const std::string& path, const std::string& file,
+                                                uint64_t size, uint64_t checksum,
+                                                const std::string& where, VerifyReport& report) {
+  const std::string full = path + "/" + file;
+  std::vector<uint8_t> bytes;
+  try {
+    bytes = store_io::read_file(full);
+  } catch (const IoError& e) {
+    report.problems.push_back(where + ": " + e.what());
+    return std::nullopt;
+  }
+  report.bytes_checked += bytes.size();
+  if (bytes.size() != size || xxhash64(bytes.data(), bytes.size()) != checksum) {
+    report.problems.push_back(where + ": size or checksum does not match the manifest (" + full +
+                              ")");
+    return std::nullopt;
+  }
+  return bytes;
+}
+
 }  // namespace
 
 VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
@@ -354,21 +377,11 @@ VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
   for (const SavedSelection& sel : m.selections) {
     const std::string where = "selection '" + sel.name + "'";
     const std::string file = path + "/" + sel.file;
-    std::vector<uint8_t> bytes;
+    const std::optional<std::vector<uint8_t>> bytes =
+        read_listed(path, sel.file, sel.bytes, sel.checksum, where, report);
+    if (!bytes) continue;
     try {
-      bytes = store_io::read_file(file);
-    } catch (const IoError& e) {
-      report.problems.push_back(where + ": " + e.what());
-      continue;
-    }
-    report.bytes_checked += bytes.size();
-    if (bytes.size() != sel.bytes || xxhash64(bytes.data(), bytes.size()) != sel.checksum) {
-      report.problems.push_back(where + ": size or checksum does not match the manifest (" + file +
-                                ")");
-      continue;
-    }
-    try {
-      ChunkedBitset b = ChunkedBitset::parse(bytes, file);
+      ChunkedBitset b = ChunkedBitset::parse(*bytes, file);
       if (b.n_chunks() != n) {
         report.problems.push_back(where + ": has " + str(b.n_chunks()) + " chunks, the store " +
                                   str(n));
@@ -400,25 +413,14 @@ VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
     for (size_t i = 0; i < l.chunks.size(); ++i) {
       const ChunkInfo& info = l.chunks[i];
       const std::string where = "level of detail " + str(k) + " chunk " + str(i);
-      const std::string file = path + "/" + info.file;
-      std::vector<uint8_t> bytes;
-      try {
-        bytes = store_io::read_file(file);
-      } catch (const IoError& e) {
-        report.problems.push_back(where + ": " + e.what());
-        all_read = false;
-        continue;
-      }
-      report.bytes_checked += bytes.size();
-      if (bytes.size() != info.file_bytes ||
-          xxhash64(bytes.data(), bytes.size()) != info.checksum) {
-        report.problems.push_back(where + ": size or checksum does not match the manifest (" +
-                                  file + ")");
+      std::optional<std::vector<uint8_t>> bytes =
+          read_listed(path, info.file, info.file_bytes, info.checksum, where, report);
+      if (!bytes) {
         all_read = false;
         continue;
       }
       try {
-        ChunkFileReader r(std::move(bytes), file, info.id);
+        ChunkFileReader r(std::move(*bytes), path + "/" + info.file, info.id);
         Chunk c = decode_chunk(r);
         const TopologyCheck t = c.mesh.check_topology();
         if (!t.ok()) report.problems.push_back(where + ": " + t.errors.front());
