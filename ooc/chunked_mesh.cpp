@@ -1,5 +1,7 @@
 #include "ooc/chunked_mesh.h"
 
+#include <malloc.h>
+
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -201,6 +203,10 @@ void ChunkedMesh::regroup(
   for (uint32_t c = 0; c < L; ++c)
     raw[c] = std::max<uint64_t>(1, st.manifest().chunks[c].raw_bytes);
   impl_->cache.reset();  // nothing may be cached from the old layout
+  // (and its memory handed back before the waves take theirs, and each wave's after it:
+  // freed, it stayed with malloc, and a 200M-face store's simplification peaked at 1056 MiB
+  // for 1 GiB, now 924; a 1M-face store that fits as one chunk takes as long as before)
+  malloc_trim(0);
   const int hw = std::max(1u, std::thread::hardware_concurrency());
   for (uint32_t a = 0; a < G;) {
     // a wave: as many groups as fit half the budget (decoded chunks take ~2x raw, the merged
@@ -222,6 +228,8 @@ void ChunkedMesh::regroup(
       });
     });
     tbb::parallel_for(a, b, [&](uint32_t g) { st.write_chunk(wave[g - a]); });
+    wave.clear();
+    malloc_trim(0);
     a = b;
     // not cancellable: a half-regrouped staged generation could not be used
     if (progress) progress(double(a) / G);
