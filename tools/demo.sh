@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The main job on a built-in example: generate a scan-like mesh with `meshpipe synth`, write
 # it, read it back in every format and print its report, run a Python pipeline on its store,
-# simplify the store to 10% and measure how far that is from the scan.
+# simplify the store to 10% (keeping its passes as levels of detail) and measure how far that
+# is from the scan.
 set -euo pipefail
 MESHPIPE=${MESHPIPE:-meshpipe}
 OUT=${DEMO_DIR:-/tmp/meshpipe-demo}
@@ -34,9 +35,11 @@ echo "== meshpipe export: the store back to PLY, seam copies welded"
 "$MESHPIPE" info "$OUT/scan_from_store.ply"
 echo
 echo "== meshpipe simplify: the store to 10% of its faces within 256 MiB (chunks in parallel,"
-echo "   seams locked, then regrouped so that no seam line is left)"
+echo "   seams locked, then regrouped so that no seam line is left), each pass kept as a level"
+echo "   of detail"
 rm -rf "$OUT/scan_10.mps"
-"$MESHPIPE" simplify "$OUT/scan.mps" "$OUT/scan_10.mps" --ratio 0.1 --memory 256M
+"$MESHPIPE" simplify "$OUT/scan.mps" "$OUT/scan_10.mps" --ratio 0.1 --memory 256M --keep-levels
+"$MESHPIPE" info "$OUT/scan_10.mps" | grep "levels of detail"
 "$MESHPIPE" verify "$OUT/scan_10.mps"
 echo
 echo "== meshpipe compare: how far the simplified surface is from the scan (Metro-style)"
