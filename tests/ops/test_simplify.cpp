@@ -1040,22 +1040,21 @@ TEST(Simplify, KeptLevelsOfDetailFormAHierarchyWithoutCracks) {
   EXPECT_TRUE(verify_store(store).ok());
   {  // a flipped byte in a level's file is found and named
     const std::string f = store + "/" + Store::open(store).manifest().lod[0].chunks[0].file;
-    std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
-    io.seekg(100);
-    char ch = 0;
-    io.read(&ch, 1);
-    ch = char(ch ^ 0x20);
-    io.seekp(100);
-    io.write(&ch, 1);
-    io.close();
+    auto flip = [&] {  // (byte 100 of the file, bit 5; twice puts it back)
+      std::fstream io(f, std::ios::in | std::ios::out | std::ios::binary);
+      io.seekg(100);
+      char ch = 0;
+      io.read(&ch, 1);
+      ch = char(ch ^ 0x20);
+      io.seekp(100);
+      io.write(&ch, 1);
+    };
+    flip();
     const VerifyReport v = verify_store(store);
     ASSERT_EQ(v.problems.size(), 1u);
     EXPECT_NE(v.problems[0].find("level of detail 0 chunk 0: size or checksum"), std::string::npos)
         << v.problems[0];
-    io.open(f, std::ios::in | std::ios::out | std::ios::binary);
-    ch = char(ch ^ 0x20);
-    io.seekp(100);
-    io.write(&ch, 1);
+    flip();
   }
   EXPECT_TRUE(verify_store(store).ok());
   {  // a run with keep_levels replaces them; one without drops them (they led to the chunks
