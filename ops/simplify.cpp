@@ -152,6 +152,11 @@ void check_finite(const HalfedgeMesh& m, const std::string& where) {
   }
 }
 
+/// The same for a chunk's mesh, the message naming the chunk.
+void check_finite(const Chunk& c) {
+  check_finite(c.mesh, "chunk " + std::to_string(c.id) + ", ");
+}
+
 /// Copy the user properties of `from` (kind container) to `to`, element map new -> old.
 void copy_properties(const PropertyContainer& from, PropertyContainer& to,
                      const std::vector<uint32_t>& old_of_new) {
@@ -342,7 +347,7 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
 qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
                            const Target& target, double max_error, bool record, bool apply,
                            const std::vector<qem::Step>* replay = nullptr) {
-  check_finite(ch.mesh, "chunk " + std::to_string(ch.id) + ", ");
+  check_finite(ch);
   std::vector<uint8_t> seam;
   std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
   Soup s = soup_of(ch.mesh);
@@ -514,7 +519,7 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     uint32_t k, l;
     bool operator<(const Ref& o) const { return std::tie(g, k, l) < std::tie(o.g, o.k, o.l); }
   };
-  for (const Chunk* c : ms) check_finite(c->mesh, "chunk " + std::to_string(c->id) + ", ");
+  for (const Chunk* c : ms) check_finite(*c);
   std::vector<Ref> refs;
   size_t copies = 0;
   for (const Chunk* c : ms) copies += c->mesh.n_vertices();
@@ -841,9 +846,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   }
   // (in memory, before any chunk changes; a store's positions were checked on import, and
   // each chunk is checked again as it is simplified)
-  if (!mesh.cache())
-    mesh.for_each_chunk(
-        [&](const Chunk& ch) { check_finite(ch.mesh, "chunk " + std::to_string(ch.id) + ", "); });
+  if (!mesh.cache()) mesh.for_each_chunk([&](const Chunk& ch) { check_finite(ch); });
   SimplifyResult res;
   res.faces_before = mesh.n_faces();
   res.vertices_before = mesh.n_vertices();
