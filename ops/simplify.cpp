@@ -626,16 +626,39 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
 }
 
 /// Groups for the next pass: merge sibling leaves of the partition tree (a node whose children
-/// are both leaves becomes a leaf); without a tree, consecutive pairs. Returns the offsets and
-/// the new tree.
+/// are both leaves becomes a leaf), and further up, the largest subtrees whose chunks hold at
+/// most `cap` faces together (`faces`: each chunk's); without a tree, consecutive pairs.
+/// Returns the offsets and the new tree.
 std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32_t n,
-                                  std::vector<PartitionNode>* next_tree) {
+                                  std::vector<PartitionNode>* next_tree,
+                                  const std::vector<uint64_t>& faces, uint64_t cap) {
   std::vector<uint32_t> first{0};
   next_tree->clear();
   bool ok = !tree.empty();
   std::vector<std::pair<uint32_t, uint32_t>> leaves;  // chunk range of each new leaf, DFS order
   if (ok) {
-    // copy the tree, collapsing every node whose two children are leaves
+    // each node's chunks, if a run [lo, hi) (as the DFS order of a valid tree has them), and
+    // their faces
+    struct Span {
+      int64_t lo = -1, hi = -1;
+      uint64_t faces = 0;
+    };
+    std::vector<Span> span(tree.size());
+    std::function<Span(int32_t)> measure = [&](int32_t id) -> Span {
+      const PartitionNode& nd = tree[id];
+      Span sp;
+      if (nd.chunk >= 0) {
+        sp = {nd.chunk, int64_t(nd.chunk) + 1,
+              size_t(nd.chunk) < faces.size() ? faces[size_t(nd.chunk)] : ~uint64_t(0) / 4};
+      } else {
+        const Span l = measure(nd.left), r = measure(nd.right);
+        if (l.lo >= 0 && r.lo >= 0 && l.hi == r.lo) sp = {l.lo, r.hi, l.faces + r.faces};
+      }
+      return span[size_t(id)] = sp;
+    };
+    measure(0);
+    // copy the tree, collapsing every node whose two children are leaves, or whose chunks
+    // fit the cap together (the largest such, from the root down)
     std::function<int32_t(int32_t)> walk = [&](int32_t id) -> int32_t {
       const PartitionNode& nd = tree[id];
       const int32_t me = static_cast<int32_t>(next_tree->size());
@@ -643,6 +666,14 @@ std::vector<uint32_t> plan_groups(const std::vector<PartitionNode>& tree, uint32
       if (nd.chunk >= 0) {
         (*next_tree)[me].chunk = static_cast<int32_t>(leaves.size());
         leaves.push_back({uint32_t(nd.chunk), uint32_t(nd.chunk) + 1});
+        return me;
+      }
+      const Span& sp = span[size_t(id)];
+      if (sp.lo >= 0 && sp.faces <= cap) {
+        PartitionNode leaf;
+        leaf.chunk = static_cast<int32_t>(leaves.size());
+        (*next_tree)[me] = leaf;
+        leaves.push_back({uint32_t(sp.lo), uint32_t(sp.hi)});
         return me;
       }
       const PartitionNode &l = tree[nd.left], &r = tree[nd.right];
@@ -694,8 +725,10 @@ constexpr uint32_t kCurveChunks = 64, kCurveSample = 16;
 /// when there is one chunk (it is the whole mesh then).
 SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const SimplifyOptions& opt,
                         const Target& aim_at, bool final_aim, SimplifyResult& res,
-                        const ProgressFn& progress, std::vector<double>& chunk_error) {
+                        const ProgressFn& progress, std::vector<double>& chunk_error,
+                        std::vector<uint64_t>& chunk_faces) {
   chunk_error.assign(mesh.n_chunks(), 0.0);
+  chunk_faces.assign(mesh.n_chunks(), 0);
   const uint64_t goal = aim_at.faces;
   const auto pt = Clock::now();
   SimplifyPass pass;
@@ -709,6 +742,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
           res.collapses += o.collapses;
           res.max_error = std::max(res.max_error, o.max_error);
           chunk_error[ch.id] = o.max_error;
+          chunk_faces[ch.id] = ch.mesh.n_faces();
         },
         progress);
     rematch(mesh);
@@ -814,6 +848,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
                                        st.empty() ? nullptr : &st);
         collapses += o.collapses;
         chunk_error[ch.id] = o.max_error;
+        chunk_faces[ch.id] = ch.mesh.n_faces();
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);
       },
@@ -880,6 +915,12 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   }
   std::vector<uint32_t> lod_parent;  // of the last level kept, per chunk: its chunk now
   std::vector<double> pass_error;    // per chunk: the largest error of the last pass's collapses
+  std::vector<uint64_t> pass_faces;  // per chunk: its faces after the last pass
+  // Regrouped chunks hold at most as many faces as the largest chunk at the start: the
+  // caller sized the threads' working memory by it (see plan_groups).
+  uint64_t group_cap = 0;
+  if (const Manifest* man = mesh.manifest())
+    for (const ChunkInfo& c : man->chunks) group_cap = std::max(group_cap, c.faces);
   auto keep_level = [&] {
     if (opt.keep_levels) mesh.keep_lod_level(res.max_error, std::move(lod_parent), pass_error);
   };
@@ -940,8 +981,9 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     if (pass > 0) {
       std::vector<PartitionNode> tree;
       const Manifest* man = mesh.manifest();
-      std::vector<uint32_t> first = plan_groups(man ? man->partition : std::vector<PartitionNode>{},
-                                                static_cast<uint32_t>(mesh.n_chunks()), &tree);
+      std::vector<uint32_t> first =
+          plan_groups(man ? man->partition : std::vector<PartitionNode>{},
+                      static_cast<uint32_t>(mesh.n_chunks()), &tree, pass_faces, group_cap);
       regrouped_parents(first);
       mesh.regroup(
           first,
@@ -963,7 +1005,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
       std::iota(lod_parent.begin(), lod_parent.end(), 0u);
     }
     SimplifyPass ps = chunk_pass(mesh, sel, opt, {pass_goal, pass_goal == goal ? want.vertices : 0},
-                                 pass_goal == goal, res, p, pass_error);
+                                 pass_goal == goal, res, p, pass_error, pass_faces);
     res.passes.push_back(ps);
     keep_level();
     malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next

@@ -942,6 +942,44 @@ size_t open_edges(const std::vector<const Chunk*>& chunks) {
   return n;
 }
 
+TEST(Simplify, RegroupingMergesChunksUpToTheLargestStartingChunk) {
+  // a store of many small chunks simplified to 4%: after the first pass the chunks are a few
+  // percent of their size, so a regrouping merges as many neighbours as the largest starting
+  // chunk holds (not only pairs: each pass would then halve the chunks alone); each group is
+  // read from the levels kept (a chunk's children are what was merged into it)
+  const HalfedgeMesh m = closed_scan(60000, 7);
+  const std::string ply = tmp("groups.ply");
+  save_mesh(m, ply);
+  const std::string store = import_store(ply, "groups.mps", 1000);
+  SimplifyOptions o;
+  o.ratio = 0.04;
+  o.keep_levels = true;
+  ChunkedMesh cm = ChunkedMesh::open(store, 6 << 20);
+  ASSERT_GE(cm.n_chunks(), 48u);
+  uint64_t cap = 0;
+  for (const ChunkInfo& c : cm.manifest()->chunks) cap = std::max(cap, c.faces);
+  const SimplifyResult r = simplify(cm, nullptr, o);
+  ASSERT_GE(r.passes.size(), 2u);
+  EXPECT_LT(r.passes[1].chunks, r.passes[0].chunks / 2) << "only pairs merged";
+  const std::vector<LodLevel>& lod = cm.manifest()->lod;
+  ASSERT_EQ(lod.size(), r.passes.size() + 1);
+  // (a mesh that fits the budget as a whole becomes one chunk, whatever it holds)
+  for (size_t k = 1; k + 1 < lod.size() && lod[k + 1].chunks.size() > 1; ++k) {
+    std::vector<uint64_t> group(lod[k + 1].chunks.size(), 0);
+    std::vector<int> children(group.size(), 0);
+    for (size_t c = 0; c < lod[k].chunks.size(); ++c) {
+      group[lod[k].parent[c]] += lod[k].chunks[c].faces;
+      ++children[lod[k].parent[c]];
+    }
+    for (size_t g = 0; g < group.size(); ++g)
+      if (children[g] > 2) {
+        EXPECT_LE(group[g], cap) << "level " << k + 1 << " chunk " << g;
+      }
+  }
+  EXPECT_LE(double(cm.n_faces()), 1.01 * double(r.target_faces));
+  cm.for_each_chunk([](const Chunk& ch) { EXPECT_TRUE(ch.mesh.check_topology().ok()); });
+}
+
 TEST(Simplify, KeptLevelsOfDetailFormAHierarchyWithoutCracks) {
   // a closed scan in 30 chunks, simplified to 5% under a budget that takes several passes,
   // keeping the levels: the input, each pass, the result; every level closed, and a cut that
