@@ -14,6 +14,9 @@ find_package(meshoptimizer CONFIG REQUIRED)
 target_link_libraries(bench_simplify PRIVATE meshoptimizer::meshoptimizer)
 get_filename_component(MESHPIPE_BENCH_SHARED "${PROJECT_SOURCE_DIR}/../shared/data" ABSOLUTE)
 target_compile_definitions(bench_simplify PRIVATE MESHPIPE_SHARED_DATA_DIR="${MESHPIPE_BENCH_SHARED}")
+# bench_meshopt_file: meshoptimizer on a file, the reference of bench_simplify_large.sh
+target_link_libraries(bench_meshopt_file PRIVATE meshoptimizer::meshoptimizer)
+target_compile_definitions(bench_meshopt_file PRIVATE MESHPIPE_SHARED_DATA_DIR="${MESHPIPE_BENCH_SHARED}")
 
 # bench_peers measures CGAL's and OpenMesh's simplifiers with our compare. Optional: built with
 # the peers whose library is installed (libcgal-dev, libopenmesh-dev), not at all if neither is

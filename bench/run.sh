@@ -5,13 +5,17 @@ BUILD=${1:-build}
 for b in "$BUILD"/bench/bench_*; do
   [ -x "$b" ] || continue
   case "$(basename "$b")" in
-    bench_simplify | bench_peers) continue ;;  # not Google Benchmark: run below with sizes
+    bench_simplify | bench_peers | bench_meshopt_file) continue ;;  # not Google Benchmark: below
   esac
   echo "== $(basename "$b")"
   "$b" --benchmark_counters_tabular=true
 done
 echo "== simplification against meshoptimizer (bench_simplify)"
 "$BUILD/bench/bench_simplify" ${MESHPIPE_SIMPLIFY_SIZES:-bunny 1M 4M 16M}
+if [ -n "${MESHPIPE_LARGE_SIZES:-}" ]; then  # (opt-in: 64M faces take about 15 minutes)
+  echo "== large scans: meshoptimizer in memory against the store path (bench_simplify_large.sh)"
+  bash "$(dirname "$0")/bench_simplify_large.sh" "$BUILD" $MESHPIPE_LARGE_SIZES
+fi
 if [ -x "$BUILD/bench/bench_peers" ]; then  # (built only where CGAL or OpenMesh is installed)
   echo "== CGAL and OpenMesh simplification with the same compare (bench_peers)"
   "$BUILD/bench/bench_peers" ${MESHPIPE_PEERS_SIZES:-bunny 1M}
