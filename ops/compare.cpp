@@ -336,6 +336,8 @@ class Seeds {
       if (s_[i].d < s_[low_].d) low_ = i;
   }
   const std::vector<Seed>& all() const { return s_; }
+  /// The triangles' keys, as all() has them.
+  const std::vector<uint64_t>& keys() const { return key_; }
 
  private:
   size_t cap_;
@@ -383,6 +385,56 @@ std::pair<double, Vec3> climb(const Seed& s, double h, F&& distance) {
   return {best, Vec3(s.a + u * (s.b - s.a) + v * (s.c - s.a))};
 }
 
+/// A surface of fewer chunks than this (a mesh file is one) has each chunk sampled in blocks
+/// of about kSampleBlock samples, its faces in spatial order, in parallel; a surface of more
+/// chunks (a store) is sampled chunk by chunk, each in its own order, the chunks in parallel.
+constexpr size_t kBlockedBelowChunks = 8;
+constexpr double kSampleBlock = 65536;
+
+/// `n` items in Morton (Z) order of `point(i)` in `box`, 21 bits an axis.
+template <class F>
+std::vector<uint32_t> spatial_order(size_t n, const BBox& box, F&& point) {
+  auto spread = [](uint64_t x) {  // the 21 bits of x at every third position
+    x &= 0x1fffff;
+    x = (x | x << 32) & 0x1f00000000ffffull;
+    x = (x | x << 16) & 0x1f0000ff0000ffull;
+    x = (x | x << 8) & 0x100f00f00f00f00full;
+    x = (x | x << 4) & 0x10c30c30c30c30c3ull;
+    x = (x | x << 2) & 0x1249249249249249ull;
+    return x;
+  };
+  const Vec3 ext = box.max - box.min;
+  std::vector<std::pair<uint64_t, uint32_t>> key(n);
+  tbb::parallel_for(size_t(0), n, [&](size_t i) {
+    const Vec3 p = point(i);
+    uint64_t c[3];
+    for (int k = 0; k < 3; ++k) {
+      const double t = ext[k] > 0 ? (p[k] - box.min[k]) / ext[k] : 0.0;
+      c[k] = uint64_t(std::clamp(t, 0.0, 1.0) * double(0x1fffff));
+    }
+    key[i] = {spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2, uint32_t(i)};
+  });
+  std::sort(key.begin(), key.end());
+  std::vector<uint32_t> out(n);
+  for (size_t i = 0; i < n; ++i) out[i] = key[i].second;
+  return out;
+}
+
+/// What one run of samples found.
+struct Partial {
+  uint64_t n = 0, en = 0;
+  double mx = -1, s = 0, s2 = 0;
+  Vec3 mx_at = Vec3::Zero();
+  void top(double d, const Vec3& p) {
+    if (d > mx) mx = d, mx_at = p;
+  }
+  /// A later run's (in the order the runs stand for: the first of equal maxima stays).
+  void add(const Partial& o) {
+    n += o.n, en += o.en, s += o.s, s2 += o.s2;
+    top(o.mx, o.mx_at);
+  }
+};
+
 /// Sample `src` (vertices + `density` samples per unit area, + `edge_density` per unit
 /// length of edge, for the maximum) and measure against `dst`; with `refine`, the largest
 /// distances found in each chunk are climbed from (for the maximum).
@@ -390,84 +442,154 @@ std::pair<double, Vec3> climb(const Seed& s, double h, F&& distance) {
 void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target& dst,
              double density, double edge_density, bool refine, uint64_t seed, Accum& acc,
              const ProgressFn& progress) {
+  const size_t seeds_per_chunk =
+      std::clamp<size_t>(kSeedsPerSurface / std::max<size_t>(1, src.n_chunks()), 16, 256);
   src.for_each_chunk(
       [&](const Chunk& ch) {
         const HalfedgeMesh& m = ch.mesh;
-        std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + ch.id);
-        std::uniform_real_distribution<double> U(0.0, 1.0);
-        // (the edges' own random numbers: the area samples stay those of a run without)
-        std::mt19937_64 rng_e(seed * 0xD1B54A32D192ED03ull + ch.id);
-        uint64_t n = 0, en = 0;
-        double mx = -1, s = 0, s2 = 0;
-        Vec3 mx_at = Vec3::Zero();
-        auto top = [&](double d, const Vec3& p) {
-          if (d > mx) mx = d, mx_at = p;
-        };
-        Target::Probe probe;
-        const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
-        Seeds seeds(
-            std::clamp<size_t>(kSeedsPerSurface / std::max<size_t>(1, src.n_chunks()), 16, 256));
-        auto measure = [&](const Vec3& p) {
-          const double d = dst.distance(p, probe, &among);
-          ++n;
-          top(d, p);
-          s += d;
-          s2 += d * d;
-          return d;
-        };
-        for (Vertex v : m.vertices())
-          if (!m.is_isolated(v) && ch.owns(v)) measure(m.position(v));
-        double carry = U(rng), carry_e = U(rng_e);
-        std::vector<Vec3> c;
-        for (Face f : m.faces()) {
-          c.clear();
-          for (Vertex v : m.vertices(f)) c.push_back(m.position(v));
-          for (size_t k = 1; k + 1 < c.size(); ++k) {
-            const double area = 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).norm();
-            carry += area * density;
-            while (carry >= 1.0) {
-              carry -= 1.0;
-              double r1 = U(rng), r2 = U(rng);
-              if (r1 + r2 > 1) r1 = 1 - r1, r2 = 1 - r2;
-              const double d = measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
-              if (refine) seeds.offer(d, uint64_t(f.idx()) << 8 | k, c[0], c[k], c[k + 1], r1, r2);
+        // A run of samples: the vertices `verts` and the faces `faces` (null: all, in the
+        // mesh's order), its random numbers from `run`, the chunks of dst near `box`.
+        auto sample = [&](const std::vector<uint32_t>* verts, const std::vector<uint32_t>* faces,
+                          size_t v0, size_t v1, size_t f0, size_t f1, uint64_t run, const BBox& box,
+                          Seeds& seeds) {
+          Partial r;
+          std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + ch.id + (run << 40));
+          std::uniform_real_distribution<double> U(0.0, 1.0);
+          // (the edges' own random numbers: the area samples stay those of a run without)
+          std::mt19937_64 rng_e(seed * 0xD1B54A32D192ED03ull + ch.id + (run << 40));
+          Target::Probe probe;
+          const std::vector<uint32_t> among = dst.near_chunks(box);
+          auto measure = [&](const Vec3& p) {
+            const double d = dst.distance(p, probe, &among);
+            ++r.n;
+            r.top(d, p);
+            r.s += d;
+            r.s2 += d * d;
+            return d;
+          };
+          for (size_t i = v0; i < v1; ++i) {
+            const Vertex v(verts ? (*verts)[i] : uint32_t(i));
+            if (!m.is_isolated(v) && ch.owns(v)) measure(m.position(v));
+          }
+          double carry = U(rng), carry_e = U(rng_e);
+          std::vector<Vec3> c;
+          for (size_t i = f0; i < f1; ++i) {
+            const Face f(faces ? (*faces)[i] : uint32_t(i));
+            if (!m.is_valid(f)) continue;
+            c.clear();
+            for (Vertex v : m.vertices(f)) c.push_back(m.position(v));
+            for (size_t k = 1; k + 1 < c.size(); ++k) {
+              const double area = 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).norm();
+              carry += area * density;
+              while (carry >= 1.0) {
+                carry -= 1.0;
+                double r1 = U(rng), r2 = U(rng);
+                if (r1 + r2 > 1) r1 = 1 - r1, r2 = 1 - r2;
+                const double d = measure(c[0] + r1 * (c[k] - c[0]) + r2 * (c[k + 1] - c[0]));
+                if (refine)
+                  seeds.offer(d, uint64_t(f.idx()) << 8 | k, c[0], c[k], c[k + 1], r1, r2);
+              }
+            }
+            if (edge_density > 0) {  // each face samples its side of its edges (half of them)
+              Vec3 mid(0, 0, 0);
+              for (const Vec3& x : c) mid += x;
+              mid /= double(c.size());
+              for (size_t k = 0; k < c.size(); ++k) {
+                const Vec3 &e0 = c[k], &e1 = c[(k + 1) % c.size()];
+                carry_e += 0.5 * (e1 - e0).norm() * edge_density;
+                while (carry_e >= 1.0) {
+                  carry_e -= 1.0;
+                  const double t = U(rng_e);
+                  const Vec3 p = e0 + t * (e1 - e0);
+                  const double d = dst.distance(p, probe, &among);
+                  r.top(d, p);
+                  ++r.en;
+                  // (climbed from over the part of the face between the edge and its centre)
+                  if (refine)
+                    seeds.offer(d, uint64_t(f.idx()) << 8 | (128 + (k & 127)), e0, e1, mid, t, 0.0);
+                }
+              }
             }
           }
-          if (edge_density > 0) {  // each face samples its side of its edges (half of them)
-            Vec3 mid(0, 0, 0);
-            for (const Vec3& x : c) mid += x;
-            mid /= double(c.size());
-            for (size_t k = 0; k < c.size(); ++k) {
-              const Vec3 &e0 = c[k], &e1 = c[(k + 1) % c.size()];
-              carry_e += 0.5 * (e1 - e0).norm() * edge_density;
-              while (carry_e >= 1.0) {
-                carry_e -= 1.0;
-                const double t = U(rng_e);
-                const Vec3 p = e0 + t * (e1 - e0);
-                const double d = dst.distance(p, probe, &among);
-                top(d, p);
-                ++en;
-                // (climbed from over the part of the face between the edge and its centre)
-                if (refine)
-                  seeds.offer(d, uint64_t(f.idx()) << 8 | (128 + (k & 127)), e0, e1, mid, t, 0.0);
-              }
+          return r;
+        };
+        Partial all;
+        Seeds seeds(seeds_per_chunk);
+        // (the samples this chunk takes, about: its vertices and its area's)
+        double area = 0;
+        if (src.n_chunks() < kBlockedBelowChunks)
+          for (Face f : m.faces()) {
+            Vec3 p0(0, 0, 0), p1(0, 0, 0);
+            int k = 0;
+            for (Vertex v : m.vertices(f)) {
+              if (k == 0) p0 = m.position(v);
+              if (k >= 2) area += 0.5 * (p1 - p0).cross(m.position(v) - p0).norm();
+              p1 = m.position(v);
+              ++k;
+            }
+          }
+        const size_t nb = std::min<size_t>(
+            m.faces_size(), size_t((area * density + double(m.vertices_size())) / kSampleBlock));
+        if (src.n_chunks() >= kBlockedBelowChunks || nb <= 1) {
+          all = sample(nullptr, nullptr, 0, m.vertices_size(), 0, m.faces_size(), 0,
+                       src_bounds[ch.id], seeds);
+        } else {
+          // in blocks, in parallel: each a compact piece of the surface (its queries visit
+          // the few chunks of dst near it, which stay cached), with random numbers of its own
+          // (the result does not depend on the threads)
+          const BBox& box = src_bounds[ch.id];
+          const std::vector<uint32_t> fo = spatial_order(m.faces_size(), box, [&](size_t i) {
+            Vec3 c(0, 0, 0);
+            int k = 0;
+            if (m.is_valid(Face(uint32_t(i))))
+              for (Vertex v : m.vertices(Face(uint32_t(i)))) c += m.position(v), ++k;
+            return k ? Vec3(c / k) : Vec3(box.min);
+          });
+          const std::vector<uint32_t> vo = spatial_order(
+              m.vertices_size(), box, [&](size_t i) { return m.position(Vertex(uint32_t(i))); });
+          std::vector<Partial> parts(nb);
+          std::vector<Seeds> block_seeds(nb, Seeds(seeds_per_chunk));
+          tbb::parallel_for(size_t(0), nb, [&](size_t b) {
+            const size_t f0 = fo.size() * b / nb, f1 = fo.size() * (b + 1) / nb;
+            const size_t v0 = vo.size() * b / nb, v1 = vo.size() * (b + 1) / nb;
+            BBox bb;
+            for (size_t i = f0; i < f1; ++i)
+              if (m.is_valid(Face(fo[i])))
+                for (Vertex v : m.vertices(Face(fo[i]))) bb.add(m.position(v));
+            for (size_t i = v0; i < v1; ++i) bb.add(m.position(Vertex(vo[i])));
+            parts[b] = sample(&vo, &fo, v0, v1, f0, f1, b + 1, bb, block_seeds[b]);
+          });
+          for (size_t b = 0; b < nb; ++b) {
+            all.add(parts[b]);
+            for (size_t i = 0; i < block_seeds[b].all().size(); ++i) {
+              const Seed& sd = block_seeds[b].all()[i];
+              seeds.offer(sd.d, block_seeds[b].keys()[i], sd.a, sd.b, sd.c, sd.u, sd.v);
             }
           }
         }
         // the step a climb starts with: about the samples' spacing, in the seed's triangle
         const double spacing = density > 0 ? 1.0 / std::sqrt(density) : 0.0;
-        for (const Seed& sd : seeds.all()) {
+        const std::vector<uint32_t> among = dst.near_chunks(src_bounds[ch.id]);
+        const std::vector<Seed>& sds = seeds.all();
+        std::vector<std::pair<double, Vec3>> climbed(sds.size(), {-1.0, Vec3::Zero()});
+        std::vector<uint64_t> climb_queries(sds.size(), 0);
+        tbb::parallel_for(size_t(0), sds.size(), [&](size_t i) {
+          const Seed& sd = sds[i];
           const double len = std::min((sd.b - sd.a).norm(), (sd.c - sd.a).norm());
           const double h = len > 0 ? std::min(0.5, spacing / len) : 0.0;
           if (h > 0) {
-            const auto [d, p] = climb(sd, h, [&](const Vec3& p) {
-              ++en;
+            Target::Probe probe;
+            climbed[i] = climb(sd, h, [&](const Vec3& p) {
+              ++climb_queries[i];
               return dst.distance(p, probe, &among);
             });
-            top(d, p);
           }
+        });
+        for (size_t i = 0; i < sds.size(); ++i) {
+          all.en += climb_queries[i];
+          if (climbed[i].first >= 0) all.top(climbed[i].first, climbed[i].second);
         }
-        acc.add(n, en, mx, mx_at, s, s2);
+        acc.add(all.n, all.en, all.mx, all.mx_at, all.s, all.s2);
       },
       progress);
 }
@@ -480,7 +602,9 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
   std::atomic<uint64_t> fa{0}, fb{0};
   const SurfaceSize size_a = surface_size(a, fa), size_b = surface_size(b, fb);
   if (fa == 0 || fb == 0) throw InvalidArgument("compare: both meshes need faces");
-  RTCDevice dev = rtcNewDevice("threads=1");  // TBB runs the queries in parallel
+  // (Embree's default: it builds with TBB's threads. Its "threads=1" caps TBB's parallelism
+  // in the whole process while the device lives: the queries then ran on one core)
+  RTCDevice dev = rtcNewDevice(nullptr);
   if (!dev) throw InvalidArgument("compare: Embree could not start");
   struct DevGuard {
     RTCDevice d;

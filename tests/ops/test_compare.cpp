@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <random>
 
+#include <tbb/global_control.h>
+
 #include "core/geometry.h"
 #include "ooc/chunked_mesh.h"
 #include "ooc/mesh_io.h"
@@ -91,6 +93,51 @@ TEST(Compare, APlaneAndItsOffsetAreThatFarApartEverywhere) {
     EXPECT_NEAR(d->rms, h, 1e-12) << to_text(r);
   }
   EXPECT_NEAR(r.diagonal, std::sqrt(2.0 + h * h), 1e-12);
+}
+
+TEST(Compare, AMeshSampledInParallelBlocksGivesTheSameFiguresOnAnyThreads) {
+  // a mesh file is one chunk: sampled densely, it is cut into blocks (in spatial order) that
+  // run in parallel, each with random numbers of its own; the plane and its offset still
+  // measure h everywhere, and the figures are the same bit for bit on one thread or two
+  const double h = 0.0125;
+  const ChunkedMesh a = ChunkedMesh::from_mesh(grid(40, 1.0, 0.0, 0.0));
+  const ChunkedMesh b = ChunkedMesh::from_mesh(grid(9, 1.0, h));
+  CompareOptions co;
+  co.samples = 1000000;
+  const CompareResult two = compare_meshes(a, b, co);
+  for (const DistanceStats* d : {&two.a_to_b, &two.b_to_a}) {
+    EXPECT_GE(d->samples, 1000000u * 0.9);
+    EXPECT_NEAR(d->max, h, 1e-12) << to_text(two);
+    EXPECT_NEAR(d->mean, h, 1e-12) << to_text(two);
+  }
+  const HalfedgeMesh bumpy = grid(50, 1.0, 0.0, 0.01, 5), other = grid(13, 1.0, 0.003, 0.02, 6);
+  const ChunkedMesh x = ChunkedMesh::from_mesh(bumpy), y = ChunkedMesh::from_mesh(other);
+  const CompareResult r2 = compare_meshes(x, y, co);
+  CompareResult r1;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    r1 = compare_meshes(x, y, co);
+  }
+  for (auto [d1, d2] : {std::pair{&r1.a_to_b, &r2.a_to_b}, std::pair{&r1.b_to_a, &r2.b_to_a}}) {
+    EXPECT_EQ(d1->samples, d2->samples);
+    EXPECT_EQ(d1->edge_samples, d2->edge_samples);
+    EXPECT_EQ(d1->max, d2->max);
+    EXPECT_EQ(d1->mean, d2->mean);
+    EXPECT_EQ(d1->rms, d2->rms);
+    EXPECT_EQ(d1->max_at, d2->max_at);
+  }
+  // and the bumpy sheet as a store of many chunks (sampled chunk by chunk, not in blocks)
+  // finds the same largest distance, and a mean within the samples' noise
+  const std::string file = test::temp_path("compare", "bumpy.ply");
+  save_mesh(bumpy, file);
+  const std::string store = test::import_test_store(file, test::temp_path("compare", "b.mps"), 256);
+  ChunkedMesh chunked = ChunkedMesh::open(store, 64 << 20);
+  ASSERT_GE(chunked.n_chunks(), 8u);
+  const CompareResult rs = compare_meshes(chunked, y, co);
+  EXPECT_NEAR(rs.a_to_b.max, r2.a_to_b.max, 1e-6 * r2.diagonal) << to_text(rs) << to_text(r2);
+  EXPECT_NEAR(rs.a_to_b.mean, r2.a_to_b.mean, 0.01 * r2.a_to_b.mean);
+  fs::remove_all(store);
+  fs::remove(file);
 }
 
 TEST(Compare, ThePlaneAndItsOffsetAtAnyScaleAndFarFromTheOrigin) {
