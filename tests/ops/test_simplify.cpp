@@ -70,6 +70,15 @@ HalfedgeMesh closed_scan(uint64_t faces, uint64_t seed) {
   return synth_scan(faces, seed, true);
 }
 
+/// A closed scan of about `faces` faces (closed_scan) as a store `name`.mps in chunks of about
+/// `chunk_faces` faces (through the file `name`.ply).
+std::string closed_scan_store(uint64_t faces, uint64_t seed, const std::string& name,
+                              uint32_t chunk_faces) {
+  const std::string ply = tmp(name + ".ply");
+  save_mesh(closed_scan(faces, seed), ply);
+  return import_store(ply, name + ".mps", chunk_faces);
+}
+
 HalfedgeMesh grid(int n, double size = 1.0) {
   HalfedgeMesh m;
   std::vector<Vertex> v;
@@ -947,10 +956,7 @@ TEST(Simplify, RegroupingMergesChunksUpToTheLargestStartingChunk) {
   // percent of their size, so a regrouping merges as many neighbours as the largest starting
   // chunk holds (not only pairs: each pass would then halve the chunks alone); each group is
   // read from the levels kept (a chunk's children are what was merged into it)
-  const HalfedgeMesh m = closed_scan(60000, 7);
-  const std::string ply = tmp("groups.ply");
-  save_mesh(m, ply);
-  const std::string store = import_store(ply, "groups.mps", 1000);
+  const std::string store = closed_scan_store(60000, 7, "groups", 1000);
   SimplifyOptions o;
   o.ratio = 0.04;
   o.keep_levels = true;
