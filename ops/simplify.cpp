@@ -916,8 +916,8 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   std::vector<uint32_t> lod_parent;  // of the last level kept, per chunk: its chunk now
   std::vector<double> pass_error;    // per chunk: the largest error of the last pass's collapses
   std::vector<uint64_t> pass_faces;  // per chunk: its faces after the last pass
-  // Regrouped chunks hold at most as many faces as the largest chunk at the start: the
-  // caller sized the threads' working memory by it (see plan_groups).
+  // A regrouping merges more than pairs only up to the faces of the largest chunk at the
+  // start: the caller sized the threads' working memory by it (see plan_groups).
   uint64_t group_cap = 0;
   if (const Manifest* man = mesh.manifest())
     for (const ChunkInfo& c : man->chunks) group_cap = std::max(group_cap, c.faces);
