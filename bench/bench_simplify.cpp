@@ -60,7 +60,8 @@ int main(int argc, char** argv) {
     const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);
     const uint64_t F = original.n_faces();
     std::vector<float> pos;
-    std::vector<Vec3> pts = original.positions();
+    const auto& pts_src = original.positions();
+    std::vector<Vec3> pts(pts_src.begin(), pts_src.end());
     for (const Vec3& p : pts) pos.insert(pos.end(), {float(p.x()), float(p.y()), float(p.z())});
     std::vector<unsigned> idx;
     for (Face f : original.faces())

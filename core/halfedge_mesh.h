@@ -201,8 +201,8 @@ class HalfedgeMesh {
   // ---------------------------------------------------------------- geometry
   Vec3& position(Vertex v) { return points_[v]; }
   const Vec3& position(Vertex v) const { return points_[v]; }
-  std::vector<Vec3>& positions() { return points_.vector(); }
-  const std::vector<Vec3>& positions() const { return points_.vector(); }
+  HugeVector<Vec3>& positions() { return points_.vector(); }
+  const HugeVector<Vec3>& positions() const { return points_.vector(); }
   /// Precision of positions in the file they came from (for writing them back exactly).
   Precision precision() const { return precision_; }
   void set_precision(Precision p) { precision_ = p; }

@@ -1,12 +1,15 @@
-// An allocator for large, short-lived working arrays: blocks of 1 MiB and more are mapped
-// directly (mmap, 2 MiB aligned) and advised as transparent huge pages (MADV_HUGEPAGE), which
-// cuts the page-fault cost of touching fresh memory (the dominant cost of building big arrays
-// on virtual machines), and unmapped when freed, so that they never linger in malloc's arenas
-// (which would keep them resident after a pass and break the memory budget). Smaller blocks
-// come from malloc as usual. Elements are default-initialized: `resize(n)` or `HugeVector<T>(n)`
-// of plain numbers leaves them unwritten (and fresh pages untouched, for the caller's parallel
-// loop to write first: the first writes of fresh memory are most of the cost of a big array
-// on a virtual machine). Write what you read; pass a value to have one.
+// An allocator for large arrays (the engines' working arrays and every mesh property): blocks
+// of 1 MiB and more are mapped directly (mmap, 2 MiB aligned) and advised as transparent huge
+// pages (MADV_HUGEPAGE), which cuts the page-fault cost of touching fresh memory (the dominant
+// cost of building big arrays on virtual machines), and unmapped when freed, so that they never
+// linger in malloc's arenas. (glibc serves blocks of up to 32 MiB from its arenas once one such
+// block was freed, and chunks of different sizes decoded, rebuilt and evicted one after another
+// left those arenas full of holes: a 16M-face store simplified under 300 MiB peaked at
+// 385-415 MiB with 130 MiB of it free in malloc; on these pages it peaks at 303 MiB, as fast.)
+// Smaller blocks come from malloc as usual. Elements are default-initialized: `resize(n)` or
+// `HugeVector<T>(n)` of plain numbers leaves them unwritten (and fresh pages untouched, for the
+// caller's parallel loop to write first: the first writes of fresh memory are most of the cost
+// of a big array on a virtual machine). Write what you read; pass a value to have one.
 #pragma once
 
 #include <sys/mman.h>
@@ -33,6 +36,13 @@ struct HugeAllocator {
   template <class U>
   HugeAllocator(const HugeAllocator<U>&) {}
   static size_t mapped_size(size_t bytes) { return (bytes + 2 * kHuge - 1) / kHuge * kHuge; }
+  /// The memory a block of `bytes` takes once written: whole huge pages if it is mapped.
+  static size_t footprint(size_t bytes) {
+    return bytes >= kMapFrom ? body_size(bytes) : bytes;
+  }
+  /// What a mapped block of `bytes` takes: whole huge pages (rounding to small pages at the
+  /// tail saved 1-5% of the peak, and its faults cost 8-15% more time).
+  static size_t body_size(size_t bytes) { return (bytes + kHuge - 1) / kHuge * kHuge; }
   T* allocate(size_t n) {
     const size_t bytes = n * sizeof(T);
     if (bytes >= kMapFrom) {
@@ -42,7 +52,7 @@ struct HugeAllocator {
       if (m == MAP_FAILED) throw std::bad_alloc();
       const uintptr_t a = (reinterpret_cast<uintptr_t>(m) + kHuge - 1) & ~(uintptr_t(kHuge) - 1);
       const size_t head = a - reinterpret_cast<uintptr_t>(m);
-      const size_t body = (bytes + kHuge - 1) / kHuge * kHuge;
+      const size_t body = body_size(bytes);
       if (head) ::munmap(m, head);
       if (len - head - body) ::munmap(reinterpret_cast<void*>(a + body), len - head - body);
       ::madvise(reinterpret_cast<void*>(a), body, MADV_HUGEPAGE);
@@ -55,7 +65,7 @@ struct HugeAllocator {
   void deallocate(T* p, size_t n) {
     const size_t bytes = n * sizeof(T);
     if (bytes >= kMapFrom)
-      ::munmap(p, (bytes + kHuge - 1) / kHuge * kHuge);
+      ::munmap(p, body_size(bytes));
     else
       std::free(p);
   }

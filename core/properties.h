@@ -80,7 +80,8 @@ class PropertyArray : public BasePropertyArray {
  public:
   PropertyArray(std::string name, T default_value)
       : BasePropertyArray(std::move(name)), default_(std::move(default_value)) {}
-  // (big buffers on huge pages: see reserve_huge)
+  // (buffers of 1 MiB and more on huge pages of their own, handed back when freed: see
+  // HugeAllocator; bytes() counts the whole pages they take)
   void reserve(size_t n) override { reserve_huge(data_, n); }
   void resize(size_t n) override {
     if (n > data_.capacity()) reserve_huge(data_, std::max(n, 2 * data_.capacity()));
@@ -105,16 +106,18 @@ class PropertyArray : public BasePropertyArray {
     return std::make_shared<PropertyArray<T>>(name(), default_);
   }
   size_t size() const override { return data_.size(); }
-  size_t bytes() const override { return data_.capacity() * sizeof(T); }
+  size_t bytes() const override {
+    return HugeAllocator<T>::footprint(data_.capacity() * sizeof(T));
+  }
   PropertyType type() const override { return property_type_of<T>(); }
   const std::type_info& type_info() const override { return typeid(T); }
 
-  std::vector<T>& vector() { return data_; }
-  const std::vector<T>& vector() const { return data_; }
+  HugeVector<T>& vector() { return data_; }
+  const HugeVector<T>& vector() const { return data_; }
   const T& default_value() const { return default_; }
 
  private:
-  std::vector<T> data_;
+  HugeVector<T> data_;
   T default_;
 };
 
@@ -136,8 +139,8 @@ class Property {
       throw InvalidArgument("property '" + name() + "': element index out of range");
     return array_->vector()[h.idx()];
   }
-  std::vector<T>& vector() { return array_->vector(); }
-  const std::vector<T>& vector() const { return array_->vector(); }
+  HugeVector<T>& vector() { return array_->vector(); }
+  const HugeVector<T>& vector() const { return array_->vector(); }
   T* data() { return array_->vector().data(); }
   const std::string& name() const { return array_->name(); }
   const std::shared_ptr<PropertyArray<T>>& array() const { return array_; }

@@ -94,7 +94,7 @@ void decode_property(const ChunkFileReader& r, const SectionInfo& s, const std::
 /// True if every coordinate survives a trip through float32 (NaNs never do: their payload
 /// is kept in float64). The float goes through a volatile: GCC 12.2 at -O2 was seen to fold
 /// (double)(float)x into x when its SLP vectorizer pairs such conversions.
-bool is_float_exact(const std::vector<Vec3>& p) {
+bool is_float_exact(const HugeVector<Vec3>& p) {
   for (const Vec3& v : p)
     for (int k = 0; k < 3; ++k) {
       volatile float f = static_cast<float>(v[k]);
@@ -146,7 +146,7 @@ std::vector<uint8_t> encode_chunk(const Chunk& chunk, uint64_t* raw_bytes) {
                             m.halfedges_size(), m.faces_size()};
   w.add("meta", SectionType::U64, 1, meta, 4);
 
-  const std::vector<Vec3>& pos = m.positions();
+  const auto& pos = m.positions();
   if (m.precision() == Precision::Float32 && is_float_exact(pos)) {
     std::vector<float> f(pos.size() * 3);
     for (size_t i = 0; i < pos.size(); ++i)
@@ -250,7 +250,7 @@ Chunk decode_chunk(const ChunkFileReader& r) {
   {
     const SectionInfo* ps = r.find("positions");
     if (!ps) r.fail("positions", "section is missing");
-    std::vector<Vec3>& pos = m.positions();
+    auto& pos = m.positions();
     if (ps->type == SectionType::F32) {
       r.require("positions", SectionType::F32, 3, nv);
       std::vector<float> f(nv * 3);

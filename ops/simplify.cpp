@@ -139,7 +139,7 @@ Soup soup_of(const HalfedgeMesh& m) {
 /// collapse cannot be costed or placed there, and the engine's frame is taken from the
 /// positions): InvalidArgument naming the first such vertex, `where` saying which mesh.
 void check_finite(const HalfedgeMesh& m, const std::string& where) {
-  const std::vector<Vec3>& P = m.positions();
+  const auto& P = m.positions();
   for (Vertex v : m.vertices()) {
     const Vec3& p = P[v.idx()];
     if (std::isfinite(p.x()) && std::isfinite(p.y()) && std::isfinite(p.z())) continue;

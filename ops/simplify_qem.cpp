@@ -268,7 +268,7 @@ class Engine {
  public:
   /// `input`: the caller's positions on entry (in the caller's frame: `frame` maps them).
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
-         const std::vector<uint8_t>& locked, const Limits& L, const std::vector<Vec3>* input,
+         const std::vector<uint8_t>& locked, const Limits& L, InputPoints input,
          const uint32_t* input_map = nullptr, const Frame& frame = {})
       : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()), frame_(frame) {
     // (fresh arrays, first written by both cores: see parallel_fill)
@@ -283,8 +283,8 @@ class Engine {
     parallel_fill(vert_alive_, nv_, [&](size_t v) { return uint8_t(vt_off_[v + 1] > vt_off_[v]); });
     if (L_.fit_iterations > 0) {
       parallel_fill(parent_, nv_, [](size_t v) { return uint32_t(v); });
-      if (input && input->size() == nv_) {
-        orig_ = input->data();
+      if (input && input.size == nv_) {
+        orig_ = input.data;
         orig_map_ = input_map;
       } else {
         orig_copy_.assign(P_.begin(), P_.end());
@@ -1761,7 +1761,7 @@ class Normalizing {
   /// `input`: the caller's positions as they were on entry, if kept (else copied here, when
   /// moved).
   Normalizing(std::vector<Vec3>& points, const std::vector<std::array<uint32_t, 3>>& triangles,
-              const std::vector<Vec3>* input, const Limits& limits)
+              InputPoints input, const Limits& limits)
       : points_(points), limits_(limits) {
     // (of the vertices the triangles use: a stray point at the origin or far away, as scans
     // have, must not set the frame)
@@ -1782,11 +1782,11 @@ class Normalizing {
       s_ = std::ldexp(1.0, -std::ilogb(size));
     if (c_ == Vec3::Zero() && s_ == 1) return;
     on_ = true;
-    if (input && input->size() == points.size()) {
-      keep_ = input;
+    if (input && input.size == points.size()) {
+      keep_ = input.data;
     } else {
       copy_ = points;
-      keep_ = &copy_;
+      keep_ = copy_.data();
     }
     for (Vec3& x : points) x = (x - c_) * s_;
     for (double* l : {&limits_.max_error, &limits_.edge_length, &limits_.hausdorff})
@@ -1810,7 +1810,7 @@ class Normalizing {
   void restore(Output& out) {
     if (!on_) return;
     for (size_t i = 0; i < points_.size(); ++i) {
-      const Vec3& k = (*keep_)[i];
+      const Vec3& k = keep_[i];
       points_[i] = points_[i] == Vec3((k - c_) * s_) ? k : Vec3(points_[i] / s_ + c_);
     }
     out.max_error /= s_;
@@ -1827,14 +1827,14 @@ class Normalizing {
   bool on_ = false;
   Vec3 c_ = Vec3::Zero();
   double s_ = 1;
-  const std::vector<Vec3>* keep_ = nullptr;
+  const Vec3* keep_ = nullptr;
   std::vector<Vec3> copy_;
 };
 
 /// simplify() on positions as they are.
 Output simplify_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                      const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                     const std::function<bool()>& cancelled, const std::vector<Vec3>* input,
+                     const std::function<bool()>& cancelled, InputPoints input,
                      const Frame& frame) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
@@ -1854,8 +1854,7 @@ Output simplify_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t,
 /// replay() on positions as they are.
 Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                    const std::vector<uint8_t>& locked, const Limits& limits,
-                   const std::vector<Step>& steps, const std::vector<Vec3>* input,
-                   const Frame& frame) {
+                   const std::vector<Step>& steps, InputPoints input, const Frame& frame) {
   if (worth_renumbering(points, triangles)) {
     Renumbering r(points, triangles, locked);
     const std::vector<Step> mine = r.to_new(steps);
@@ -1876,7 +1875,7 @@ Output replay_here(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3
 
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                const std::function<bool()>& cancelled, const std::vector<Vec3>* input) {
+                const std::function<bool()>& cancelled, InputPoints input) {
   Normalizing rc(points, triangles, input, limits);
   Output out = simplify_here(points, triangles, locked, rc.limits(), record_curve, cancelled, input,
                              rc.frame());
@@ -1886,7 +1885,7 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
 
 Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
               const std::vector<uint8_t>& locked, const Limits& limits,
-              const std::vector<Step>& steps, const std::vector<Vec3>* input) {
+              const std::vector<Step>& steps, InputPoints input) {
   for (const Step& s : steps)  // (before the caller's vectors are touched)
     if (s.u >= points.size() || s.v >= points.size())
       throw std::logic_error("qem::replay: the steps were recorded on another input");

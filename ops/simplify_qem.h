@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <vector>
@@ -10,6 +11,19 @@
 #include "core/types.h"
 
 namespace meshpipe::qem {
+
+/// A view of the caller's input points (for the fitting): a std::vector of any allocator, or
+/// none. The caller keeps them alive and unchanged until the run returns.
+struct InputPoints {
+  const Vec3* data = nullptr;
+  size_t size = 0;
+  InputPoints() = default;
+  InputPoints(std::nullptr_t) {}
+  template <class A>
+  InputPoints(const std::vector<Vec3, A>* v)
+      : data(v ? v->data() : nullptr), size(v ? v->size() : 0) {}
+  explicit operator bool() const { return data != nullptr; }
+};
 
 /// Guards and limits of one run (see SimplifyOptions for their meaning).
 struct Limits {
@@ -65,8 +79,7 @@ struct Output {
 /// If the run throws, `points` and `triangles` are left unspecified (the drivers pass copies).
 Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
                 const std::vector<uint8_t>& locked, const Limits& limits, bool record_curve,
-                const std::function<bool()>& cancelled = {},
-                const std::vector<Vec3>* input = nullptr);
+                const std::function<bool()>& cancelled = {}, InputPoints input = nullptr);
 
 /// Redo the first collapses of a recorded run (`steps` of simplify() with record_curve) on
 /// the same input it was given (points, triangles and locks as they were): up to
@@ -76,6 +89,6 @@ Output simplify(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>&
 /// @param input  as for simplify()
 Output replay(std::vector<Vec3>& points, std::vector<std::array<uint32_t, 3>>& triangles,
               const std::vector<uint8_t>& locked, const Limits& limits,
-              const std::vector<Step>& steps, const std::vector<Vec3>* input = nullptr);
+              const std::vector<Step>& steps, InputPoints input = nullptr);
 
 }  // namespace meshpipe::qem

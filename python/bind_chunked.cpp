@@ -499,7 +499,7 @@ py::array view(const std::shared_ptr<T>& owner, const double* data, size_t n, si
 py::array predicate_array(const HalfedgeMesh& m, ElementKind k) {
   if (k == ElementKind::Vertex) {
     auto pts = m.get_vertex_property<Vec3>("mp:point").array();
-    const std::vector<Vec3>& v = m.positions();
+    const auto& v = m.positions();
     return view(pts, v.empty() ? nullptr : v.data()->data(), v.size(), 3, sizeof(Vec3));
   }
   const size_t n = detail::storage_size(m, k);

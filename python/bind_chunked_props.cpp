@@ -66,7 +66,7 @@ void with_kind(ElementKind k, Fn&& fn) {
 
 /// The values array of property p in one chunk mesh (throws if it is missing there).
 template <class H, class T>
-std::vector<T>& values(const HalfedgeMesh& m, const ChunkedProperty& p) {
+HugeVector<T>& values(const HalfedgeMesh& m, const ChunkedProperty& p) {
   auto prop = KindProps<H>::template get<T>(m, p.name);
   if (!prop)
     throw py::key_error("chunk " + std::to_string(m.chunk_id()) + " has no " + kind_word(p.kind) +
@@ -87,15 +87,15 @@ auto np_dtype() {
   else
     return py::dtype::of<double>();
 }
-template <class T>
-const void* raw(const std::vector<T>& v) {
+template <class T, class A>
+const void* raw(const std::vector<T, A>& v) {
   if constexpr (width<T>() == 1)
     return v.data();
   else
     return v.empty() ? nullptr : v.data()->data();
 }
-template <class T>
-void* raw(std::vector<T>& v) {
+template <class T, class A>
+void* raw(std::vector<T, A>& v) {
   if constexpr (width<T>() == 1)
     return v.data();
   else
@@ -201,7 +201,7 @@ py::array chunk_array(const ChunkedProperty& p, uint32_t c) {
       auto keep = new std::shared_ptr<PropertyArray<T>>(prop.array());
       py::capsule base(keep,
                        [](void* x) { delete static_cast<std::shared_ptr<PropertyArray<T>>*>(x); });
-      const std::vector<T>& v = prop.vector();
+      const auto& v = prop.vector();
       std::vector<py::ssize_t> shape{static_cast<py::ssize_t>(v.size())};
       std::vector<py::ssize_t> strides{static_cast<py::ssize_t>(sizeof(T))};
       if (width<T>() > 1) {
@@ -237,7 +237,7 @@ void set_chunk_array(const ChunkedProperty& p, uint32_t c, py::object values_in)
                               (width<T>() > 1 ? " x " + std::to_string(width<T>()) : ""));
       {
         auto pin = p.mesh->pin(c);
-        std::vector<T>& v = values<H, T>(pin.mutable_chunk().mesh, p);
+        auto& v = values<H, T>(pin.mutable_chunk().mesh, p);
         std::memcpy(raw(v), a.data(), n * sizeof(T));
       }
       for (uint32_t l = 0; l < n; ++l) {
@@ -302,7 +302,7 @@ py::array to_numpy(const ChunkedProperty& p) {
       char* dst = static_cast<char*>(out.mutable_data());
       for (uint32_t c = 0; c < ix->n_chunks(); ++c) {
         auto pin = p.mesh->pin(c);
-        const std::vector<T>& v = values<H, T>(pin->mesh, p);
+        const auto& v = values<H, T>(pin->mesh, p);
         for (uint32_t i : canon[c]) {
           std::memcpy(dst, &v[i], sizeof(T));
           dst += sizeof(T);
@@ -342,7 +342,7 @@ void from_numpy(const ChunkedProperty& p, py::object in) {
       };
       for (uint32_t c = 0; c < ix->n_chunks(); ++c) {
         auto pin = p.mesh->pin(c);
-        std::vector<T>& v = values<H, T>(pin.mutable_chunk().mesh, p);
+        auto& v = values<H, T>(pin.mutable_chunk().mesh, p);
         for (size_t r = 0; r < canon[c].size(); ++r) v[canon[c][r]] = src[offset[c] + r];
         for (uint32_t l : ix->non_canonical(p.kind, c)) {
           const SeamIndex::Member m = canonical_copy(*ix, p.kind, c, l);

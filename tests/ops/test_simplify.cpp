@@ -1325,13 +1325,15 @@ TEST(Simplify, RecordedStepsRedoTheRunExactly) {
     const std::vector<uint8_t> locked(mesh.vertices_size(), 0);
     qem::Limits L;
     L.target_faces = tris.size() / 20;
-    std::vector<Vec3> pa = mesh.positions();
+    const auto& pa_src = mesh.positions();
+    std::vector<Vec3> pa(pa_src.begin(), pa_src.end());
     auto ta = tris;
     const qem::Output a = qem::simplify(pa, ta, locked, L, true);
     ASSERT_EQ(a.steps.size(), a.collapses);
     ASSERT_LE(a.faces, L.target_faces);
     {  // all the steps: the same mesh
-      std::vector<Vec3> pb = mesh.positions();
+      const auto& pb_src = mesh.positions();
+      std::vector<Vec3> pb(pb_src.begin(), pb_src.end());
       auto tb = tris;
       qem::Limits all = L;
       all.target_faces = 0;
@@ -1352,7 +1354,8 @@ TEST(Simplify, RecordedStepsRedoTheRunExactly) {
       }
     }
     {  // a prefix, with the fitting: at the stop, a closed valid mesh
-      std::vector<Vec3> pc = mesh.positions();
+      const auto& pc_src = mesh.positions();
+      std::vector<Vec3> pc(pc_src.begin(), pc_src.end());
       auto tc = tris;
       qem::Limits part = L;
       part.target_faces = tris.size() / 4;
@@ -1380,7 +1383,8 @@ TEST(Simplify, RecordedStepsRedoTheRunExactly) {
     }
     {  // steps of another input are refused
       HalfedgeMesh g = grid(4);
-      std::vector<Vec3> pg = g.positions();
+      const auto& pg_src = g.positions();
+      std::vector<Vec3> pg(pg_src.begin(), pg_src.end());
       auto tg = triangles(g);
       EXPECT_THROW(qem::replay(pg, tg, std::vector<uint8_t>(pg.size(), 0), qem::Limits{}, a.steps),
                    std::logic_error);

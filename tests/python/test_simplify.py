@@ -227,6 +227,31 @@ def test_cli_simplify_of_a_store_stays_within_its_memory_budget(tmp_path):
     assert abs(mp.open(str(out)).n_faces() - 0.02 * faces) <= 0.0002 * faces
 
 
+def test_cli_simplify_of_a_store_to_a_result_many_chunks_big_stays_within_its_budget(tmp_path):
+    # a 4M-face scan in 32 chunks to half its faces within 200 MiB: the result can never be
+    # one chunk, so every pass decodes, rebuilds and evicts chunks of changing sizes (before
+    # the mesh arrays had pages of their own, malloc kept the holes this left: 223 MiB)
+    import re
+
+    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
+    if not exe:
+        pytest.skip("no meshpipe executable")
+    ply, store, out = tmp_path / "s.ply", tmp_path / "s.mps", tmp_path / "o.mps"
+    for args in (["synth", str(ply), "--faces", "4000000", "--seed", "3"],
+                 ["import", str(ply), str(store)]):
+        r = subprocess.run([exe] + args, capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    ply.unlink()
+    faces = mp.open(str(store)).n_faces()
+    r = subprocess.run([exe, "simplify", str(store), str(out), "--ratio", "0.5", "--memory",
+                        "200M"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert len(re.findall(r"pass \d+:", r.stdout)) >= 2, r.stdout
+    peak = float(re.search(r"peak memory ([0-9.]+) MiB", r.stdout).group(1))
+    assert peak <= 200, r.stdout
+    assert abs(mp.open(str(out)).n_faces() - 0.5 * faces) <= 0.01 * faces
+
+
 @needs_bunny
 def test_cli_simplify_a_file_too_big_for_the_budget_goes_out_of_core(tmp_path):
     # 69k faces do not fit 8 MiB in memory: imported into a temporary store beside the
