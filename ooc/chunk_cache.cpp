@@ -17,6 +17,7 @@
 #include "ooc/chunk_cache.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <condition_variable>
 #include <cstdint>
@@ -204,7 +205,7 @@ struct ChunkCache::Impl {
   }
 
   Store& store;
-  const uint64_t budget;
+  std::atomic<uint64_t> budget;  ///< (changed under the mutex; read anywhere)
 
   mutable std::mutex mutex;
   std::condition_variable cv;
@@ -614,6 +615,16 @@ void ChunkCache::clear() {
 
 uint64_t ChunkCache::budget() const {
   return impl_->budget;
+}
+
+void ChunkCache::set_budget(uint64_t budget) {
+  Impl& c = *impl_;
+  std::unique_lock<std::mutex> lk(c.mutex);
+  c.budget = budget == 0 ? default_memory_budget() : budget;
+  c.stats.budget_bytes = c.budget;
+  while (c.stats.resident_bytes > c.budget && c.evict_one(lk)) {
+  }
+  c.changed();
 }
 
 CacheStats ChunkCache::stats() const {

@@ -78,6 +78,10 @@ class ChunkCache {
   void clear();
 
   uint64_t budget() const;
+  /// Change the budget (0 = default_memory_budget()): a lower one evicts unpinned chunks
+  /// (writing dirty ones back) until the resident chunks fit it or only pinned ones are left;
+  /// pins made after it are held to it.
+  void set_budget(uint64_t budget);
   CacheStats stats() const;
   Store& store();
 

@@ -7,8 +7,10 @@
 // former seams become interior and are simplified in the next pass.
 #include "ops/simplify.h"
 
+#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
+#include <tbb/task_arena.h>
 
 #include <malloc.h>
 
@@ -931,6 +933,28 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   };
   // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
   const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
+  // Chunks merged beyond the largest at the start take that much more working memory a
+  // thread: the cache gives it up (200M faces to 10% under 1 GiB peaked at 1076 MiB with
+  // chunks of 3.4x the starting size in the last pass).
+  auto fit_cache_to_chunks = [&] {
+    const Manifest* man = mesh.manifest();
+    if (!mesh.cache() || !man) return;
+    uint64_t biggest = 0;
+    for (const ChunkInfo& c : man->chunks) biggest = std::max(biggest, c.faces);
+    const uint64_t threads = uint64_t(std::min<size_t>(
+        size_t(tbb::this_task_arena::max_concurrency()),
+        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
+    const uint64_t grow =
+        biggest > group_cap ? threads * (biggest - group_cap) * kChunkWorkBytesPerFace : 0;
+    mesh.cache()->set_budget(std::max(budget / 4, budget > grow ? budget - grow : 0));
+  };
+  struct RestoreBudget {  // (the caller's budget again at the end, however the run ends)
+    ChunkedMesh& mesh;
+    uint64_t budget;
+    ~RestoreBudget() {
+      if (mesh.cache() && mesh.cache()->budget() != budget) mesh.cache()->set_budget(budget);
+    }
+  } restore_budget{mesh, budget};
   auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
   bool aim_double = true;
   // (a run that fails or is cancelled keeps no levels: the last would not be the chunks)
@@ -992,6 +1016,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
           },
           tree);
       rematch(mesh);
+      fit_cache_to_chunks();
     }
     // If twice the goal fits as one chunk, the chunks stop there: the last half of the
     // collapses, which decide the largest error, are made with no seams in the way.

@@ -101,6 +101,13 @@ struct SimplifyResult {
   std::vector<SimplifyPass> passes;
 };
 
+/// Working memory of simplifying one chunk of a store, per face of the chunk, besides the
+/// chunk in the cache: the engine, its triangle soup and the rebuilt chunk, or a curve run's
+/// copy of the chunk (measured about 280 bytes a face, 37 MiB a thread for chunks of 131k
+/// faces), with room to spare. A caller splitting a budget between the chunk cache and the
+/// threads sizes the threads' part by it.
+constexpr uint64_t kChunkWorkBytesPerFace = 400;
+
 /// Simplify an in-memory mesh in place (triangles; polygons are fanned into triangles first).
 /// Vertex and face properties of the surviving elements are kept (a moved vertex keeps its
 /// own values); halfedge and edge properties are dropped. Coordinates far from the origin (a
@@ -120,9 +127,12 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
 /// into one, which simplify the former seams, until the target is met (within 1%) or a single
 /// chunk is left. A store whose faces fit its cache budget as one chunk (about 1 KiB per face)
 /// is merged into one chunk and simplified as one: the in-memory result. A store keeps the
-/// result in its dirty chunks until commit(). Memory: the
-/// store's chunk cache plus, per thread, the working set of one chunk (about 1 KiB per face
-/// of the largest chunk); open the store with a cache budget that leaves room for it.
+/// result in its dirty chunks until commit(). Memory: the store's chunk cache plus, per
+/// thread, the working set of one chunk (kChunkWorkBytesPerFace per face of the largest chunk
+/// at the start; the chunk itself is in the cache): open the store with a cache budget that
+/// leaves room for it. Where a regrouping makes chunks larger than that, the cache's budget
+/// is lowered by what the threads' working sets grow by (to a quarter of it at least), and
+/// set back when they shrink, so that the total stays what it was at the start.
 /// @param movable  a VertexSelection of the mesh, or null: only its vertices may move or go
 /// @throws InvalidArgument as the in-memory simplify() (a non-finite position is named with
 ///         its chunk; an in-memory chunked mesh is checked before any chunk changes)

@@ -351,10 +351,6 @@ constexpr uint64_t kInMemoryBytesPerFace = 320;
 /// half a "v x y z" line), so that the face count is not underestimated.
 constexpr uint64_t kFileBytesPerFaceMin = 16;
 
-/// Working memory of simplifying one chunk of a store, per face of the chunk (the engine, its
-/// soup and the rebuilt chunk, or a curve run's copy of it: measured about 280 bytes a face,
-/// 37 MiB a thread for chunks of 131k faces), with room to spare.
-constexpr uint64_t kChunkWorkBytesPerFace = 400;
 /// What the process takes besides the cache and the working sets (code, libraries, buffers).
 constexpr uint64_t kBaseBytes = uint64_t(16) << 20;
 

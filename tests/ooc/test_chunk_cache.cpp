@@ -287,6 +287,39 @@ TEST_F(ChunkCacheTest, FlushWritesPinnedDirtyChunksAndDestructorWritesTheRest) {
   EXPECT_EQ(c9.mesh.position(c9.mesh.vertex_handle(0)), Vec3(9, 9, 9));
 }
 
+TEST_F(ChunkCacheTest, ALowerBudgetEvictsDownToItAndWritesDirtyChunksBack) {
+  const Vec3 moved(7, 8, 9);
+  ChunkCache cache(*store_, budget_for(6));
+  {
+    ChunkCache::Pin p = cache.pin(0);  // the least recently used, and dirty
+    p.mutable_chunk().mesh.position(p->mesh.vertex_handle(1)) = moved;
+  }
+  for (uint32_t i = 1; i < 6; ++i) cache.pin(i);
+  ChunkCache::Pin held = cache.pin(5);  // pinned: stays whatever the budget
+  EXPECT_EQ(cache.stats().evictions, 0u);
+  cache.set_budget(budget_for(2));
+  CacheStats s = cache.stats();
+  EXPECT_EQ(cache.budget(), budget_for(2));
+  EXPECT_EQ(s.budget_bytes, budget_for(2));
+  EXPECT_LE(s.resident_bytes, budget_for(2));
+  EXPECT_EQ(s.writebacks, 1u);  // chunk 0, before it was dropped
+  EXPECT_EQ(s.evictions, 4u);   // 0-3; 4 and the pinned 5 fit
+  EXPECT_EQ(held->id, 5u);
+  // pins from now on are held to the lower budget; the written-back change reads back
+  for (uint32_t i = 6; i < 12; ++i) {
+    cache.pin(i);
+    EXPECT_LE(cache.stats().resident_bytes, budget_for(2)) << "after chunk " << i;
+  }
+  EXPECT_EQ(cache.pin(0)->mesh.position(cache.pin(0)->mesh.vertex_handle(1)), moved);
+  // a higher one evicts nothing and lets more stay
+  const uint64_t evictions = cache.stats().evictions;
+  cache.set_budget(budget_for(8));
+  EXPECT_EQ(cache.stats().evictions, evictions);
+  for (uint32_t i = 12; i < 18; ++i) cache.pin(i);
+  EXPECT_GT(cache.stats().resident_bytes, budget_for(5));
+  EXPECT_LE(cache.stats().resident_bytes, budget_for(8));
+}
+
 TEST_F(ChunkCacheTest, PropertyChangeSurvivesEviction) {
   {
     ChunkCache cache(*store_, budget_for(2));
