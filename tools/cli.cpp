@@ -367,7 +367,10 @@ int simplify_threads(uint64_t biggest, uint64_t budget) {
 /// chunk cache gets 60% of it, less where the threads' working sets need more than the rest
 /// (at least a quarter), and the threads are as many as the rest allows. (With 60% and both
 /// threads, a 4M-face file simplified through a store in chunks of 131k faces peaked at
-/// 145 MiB for 100 MiB and 220 MiB for 200 MiB; now 98-103 / 173 MiB.)
+/// 145 MiB for 100 MiB and 220 MiB for 200 MiB; now 98-103 / 173 MiB. 80% was tried once mesh
+/// arrays had pages of their own: 64M faces to 10% under 1 GiB took 97 s instead of 120 s at
+/// 950 MiB, but 200M faces peaked at 1314 MiB: after pass 1 its chunks are small, their
+/// arrays come from malloc again, and 338 MiB of it was free there at the peak.)
 SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
   uint64_t biggest = 0;
   {
