@@ -204,52 +204,45 @@ def test_cli_simplify_and_compare(tmp_path):
     assert abs(mp.load(str(tmp_path / "q.ply")).n_faces() - 6945) <= 70
 
 
-def test_cli_simplify_of_a_store_stays_within_its_memory_budget(tmp_path):
-    # a 1M-face scan in chunks of 131k faces, simplified within 64 MiB in all: the threads
-    # are as many as the budget holds the chunks' working sets of (before: 113 MiB, both
-    # threads with the cache at 60%)
+def _simplify_synth_store_in_budget(tmp_path, faces, ratio, memory):
+    """meshpipe synth + import (chunks of 131k faces) + simplify --ratio --memory; returns the
+    input's faces, the output's faces, the simplify output and its peak RSS in MiB."""
     import re
 
     exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
     if not exe:
         pytest.skip("no meshpipe executable")
     ply, store, out = tmp_path / "s.ply", tmp_path / "s.mps", tmp_path / "o.mps"
-    for args in (["synth", str(ply), "--faces", "1000000", "--seed", "3"],
+    for args in (["synth", str(ply), "--faces", str(faces), "--seed", "3"],
                  ["import", str(ply), str(store)]):
         r = subprocess.run([exe] + args, capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
-    faces = mp.open(str(store)).n_faces()
-    r = subprocess.run([exe, "simplify", str(store), str(out), "--ratio", "0.02", "--memory",
-                        "64M"], capture_output=True, text=True)
+    ply.unlink()
+    before = mp.open(str(store)).n_faces()
+    r = subprocess.run([exe, "simplify", str(store), str(out), "--ratio", str(ratio), "--memory",
+                        memory], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     peak = float(re.search(r"peak memory ([0-9.]+) MiB", r.stdout).group(1))
-    assert peak <= 64, r.stdout
-    assert abs(mp.open(str(out)).n_faces() - 0.02 * faces) <= 0.0002 * faces
+    return before, mp.open(str(out)).n_faces(), r.stdout, peak
+
+
+def test_cli_simplify_of_a_store_stays_within_its_memory_budget(tmp_path):
+    # a 1M-face scan in chunks of 131k faces, simplified within 64 MiB in all: the threads
+    # are as many as the budget holds the chunks' working sets of (before: 113 MiB, both
+    # threads with the cache at 60%)
+    faces, after, stdout, peak = _simplify_synth_store_in_budget(tmp_path, 1000000, 0.02, "64M")
+    assert peak <= 64, stdout
+    assert abs(after - 0.02 * faces) <= 0.0002 * faces
 
 
 def test_cli_simplify_of_a_store_to_a_result_many_chunks_big_stays_within_its_budget(tmp_path):
     # a 4M-face scan in 32 chunks to half its faces within 200 MiB: the result can never be
     # one chunk, so every pass decodes, rebuilds and evicts chunks of changing sizes (before
     # the mesh arrays had pages of their own, malloc kept the holes this left: 223 MiB)
-    import re
-
-    exe = os.environ.get("MESHPIPE_EXE") or shutil.which("meshpipe")
-    if not exe:
-        pytest.skip("no meshpipe executable")
-    ply, store, out = tmp_path / "s.ply", tmp_path / "s.mps", tmp_path / "o.mps"
-    for args in (["synth", str(ply), "--faces", "4000000", "--seed", "3"],
-                 ["import", str(ply), str(store)]):
-        r = subprocess.run([exe] + args, capture_output=True, text=True)
-        assert r.returncode == 0, r.stderr
-    ply.unlink()
-    faces = mp.open(str(store)).n_faces()
-    r = subprocess.run([exe, "simplify", str(store), str(out), "--ratio", "0.5", "--memory",
-                        "200M"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert len(re.findall(r"pass \d+:", r.stdout)) >= 2, r.stdout
-    peak = float(re.search(r"peak memory ([0-9.]+) MiB", r.stdout).group(1))
-    assert peak <= 200, r.stdout
-    assert abs(mp.open(str(out)).n_faces() - 0.5 * faces) <= 0.01 * faces
+    faces, after, stdout, peak = _simplify_synth_store_in_budget(tmp_path, 4000000, 0.5, "200M")
+    assert stdout.count("  pass ") >= 2, stdout
+    assert peak <= 200, stdout
+    assert abs(after - 0.5 * faces) <= 0.01 * faces
 
 
 @needs_bunny
