@@ -37,9 +37,7 @@ struct HugeAllocator {
   HugeAllocator(const HugeAllocator<U>&) {}
   static size_t mapped_size(size_t bytes) { return (bytes + 2 * kHuge - 1) / kHuge * kHuge; }
   /// The memory a block of `bytes` takes once written: whole huge pages if it is mapped.
-  static size_t footprint(size_t bytes) {
-    return bytes >= kMapFrom ? body_size(bytes) : bytes;
-  }
+  static size_t footprint(size_t bytes) { return bytes >= kMapFrom ? body_size(bytes) : bytes; }
   /// What a mapped block of `bytes` takes: whole huge pages (rounding to small pages at the
   /// tail saved 1-5% of the peak, and its faults cost 8-15% more time).
   static size_t body_size(size_t bytes) { return (bytes + kHuge - 1) / kHuge * kHuge; }
