@@ -80,16 +80,16 @@ class PropertyArray : public BasePropertyArray {
  public:
   PropertyArray(std::string name, T default_value)
       : BasePropertyArray(std::move(name)), default_(std::move(default_value)) {}
-  // (buffers of 1 MiB and more on huge pages of their own, handed back when freed: see
-  // HugeAllocator; bytes() counts the whole pages they take)
-  void reserve(size_t n) override { reserve_huge(data_, n); }
+  // (buffers of 1 MiB and more on huge pages of their own, advised when mapped and handed
+  // back when freed: see HugeAllocator; bytes() counts the whole pages they take)
+  void reserve(size_t n) override { data_.reserve(n); }
   void resize(size_t n) override {
-    if (n > data_.capacity()) reserve_huge(data_, std::max(n, 2 * data_.capacity()));
+    if (n > data_.capacity()) data_.reserve(std::max(n, 2 * data_.capacity()));
     data_.resize(n, default_);
   }
   void push_back() override {
     if (data_.size() == data_.capacity())
-      reserve_huge(data_, std::max<size_t>(16, 2 * data_.size()));
+      data_.reserve(std::max<size_t>(16, 2 * data_.size()));
     data_.push_back(default_);
   }
   void swap(size_t i0, size_t i1) override { std::swap(data_[i0], data_[i1]); }
@@ -98,7 +98,7 @@ class PropertyArray : public BasePropertyArray {
   }
   std::shared_ptr<BasePropertyArray> clone() const override {
     auto c = std::make_shared<PropertyArray<T>>(name(), default_);
-    reserve_huge(c->data_, data_.size());
+    c->data_.reserve(data_.size());
     c->data_.insert(c->data_.end(), data_.begin(), data_.end());
     return c;
   }
