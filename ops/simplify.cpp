@@ -373,19 +373,28 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
   return out;
 }
 
-/// After chunks changed: rematch the seam tables and recount.
-void rematch(ChunkedMesh& mesh) {
+/// What a changed chunk gives the rematching. Seam vertices are locked, so the vertices that
+/// may be shared are those with seam ids: every global id the chunk's current (old) table
+/// lists.
+SeamRecords seam_records_of(const Chunk& ch) {
+  std::vector<uint64_t> ids = ch.seams.vertex_global;
+  std::sort(ids.begin(), ids.end());
+  return collect_seam_records(
+      ch, [&](uint32_t l) { return std::binary_search(ids.begin(), ids.end(), ch.global_ids[l]); });
+}
+
+/// After chunks changed: rematch the seam tables and recount. `collected`: every chunk's
+/// seam_records_of(), if the caller took them while it had the chunk in hand (the chunks are
+/// then read once here, not twice; their decoding and eviction is what fragments the heap).
+void rematch(ChunkedMesh& mesh, std::vector<SeamRecords>* collected = nullptr) {
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
-  std::vector<SeamRecords> records(L);
-  // Seam vertices are locked, so the vertices that may be shared are those with seam ids:
-  // every global id the chunk's current table lists (one pass: each chunk needs only its own).
-  mesh.for_each_chunk([&](const Chunk& ch) {
-    std::vector<uint64_t> ids = ch.seams.vertex_global;
-    std::sort(ids.begin(), ids.end());
-    records[ch.id] = collect_seam_records(ch, [&](uint32_t l) {
-      return std::binary_search(ids.begin(), ids.end(), ch.global_ids[l]);
-    });
-  });
+  std::vector<SeamRecords> records;
+  if (collected && collected->size() == L) {
+    records = std::move(*collected);
+  } else {
+    records.resize(L);
+    mesh.for_each_chunk([&](const Chunk& ch) { records[ch.id] = seam_records_of(ch); });
+  }
   SeamMatchStats st;
   std::vector<SeamTable> seams = match_seams(records, &st);
   std::atomic<uint64_t> nv{0}, nf{0}, ne{0}, nb{0};
@@ -841,6 +850,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
       sampled ? (opt.max_error > 0 ? std::min(opt.max_error, eps) : eps) : opt.max_error;
   std::atomic<uint64_t> collapses{0};
   std::mutex mu;
+  std::vector<SeamRecords> records(L);  // (for the rematch, while each chunk is in hand)
   mesh.for_each_chunk_mut(
       [&](Chunk& ch) {
         const uint64_t target =
@@ -848,6 +858,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
         std::vector<qem::Step> st = std::move(steps[ch.id]);
         qem::Output o = simplify_chunk(ch, movable, opt, {target, 0}, limit, false, true,
                                        st.empty() ? nullptr : &st);
+        records[ch.id] = seam_records_of(ch);
         collapses += o.collapses;
         chunk_error[ch.id] = o.max_error;
         chunk_faces[ch.id] = ch.mesh.n_faces();
@@ -855,7 +866,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
         res.max_error = std::max(res.max_error, o.max_error);
       },
       p2);
-  rematch(mesh);
+  rematch(mesh, &records);
   res.collapses += collapses;
   pass.faces_after = mesh.n_faces();
   pass.error_limit = eps;
@@ -1009,13 +1020,16 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
           plan_groups(man ? man->partition : std::vector<PartitionNode>{},
                       static_cast<uint32_t>(mesh.n_chunks()), &tree, pass_faces, group_cap);
       regrouped_parents(first);
+      std::vector<SeamRecords> records(first.size() - 1);
       mesh.regroup(
           first,
           [&](const std::vector<const Chunk*>& ms, uint32_t g) {
-            return merge_group(ms, g, first[g], first[g + 1]);
+            Chunk c = merge_group(ms, g, first[g], first[g + 1]);
+            records[g] = seam_records_of(c);
+            return c;
           },
           tree);
-      rematch(mesh);
+      rematch(mesh, &records);
       fit_cache_to_chunks();
     }
     // If twice the goal fits as one chunk, the chunks stop there: the last half of the
