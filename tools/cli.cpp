@@ -370,7 +370,9 @@ int simplify_threads(uint64_t biggest, uint64_t budget) {
 /// 145 MiB for 100 MiB and 220 MiB for 200 MiB; now 98-103 / 173 MiB. 80% was tried once mesh
 /// arrays had pages of their own: 64M faces to 10% under 1 GiB took 97 s instead of 120 s at
 /// 950 MiB, but 200M faces peaked at 1314 MiB: after pass 1 its chunks are small, their
-/// arrays come from malloc again, and 338 MiB of it was free there at the peak.)
+/// arrays come from malloc again, and 338 MiB of it was free there at the peak. Since the
+/// rematch reads each chunk once: 101 s and 938 MiB at 64M, 1127 MiB at 200M; 60% gives 128 s
+/// and 737 MiB, 871 MiB.)
 SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
   uint64_t biggest = 0;
   {
