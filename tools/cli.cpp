@@ -372,7 +372,7 @@ int simplify_threads(uint64_t biggest, uint64_t budget) {
 /// 950 MiB, but 200M faces peaked at 1314 MiB: after pass 1 its chunks are small, their
 /// arrays come from malloc again, and 338 MiB of it was free there at the peak. Since the
 /// rematch reads each chunk once: 101 s and 938 MiB at 64M, 1127 MiB at 200M; 60% gives 128 s
-/// and 737 MiB, 871 MiB.)
+/// and 737 MiB, 871-925 MiB.)
 SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
   uint64_t biggest = 0;
   {
