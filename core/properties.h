@@ -88,8 +88,7 @@ class PropertyArray : public BasePropertyArray {
     data_.resize(n, default_);
   }
   void push_back() override {
-    if (data_.size() == data_.capacity())
-      data_.reserve(std::max<size_t>(16, 2 * data_.size()));
+    if (data_.size() == data_.capacity()) data_.reserve(std::max<size_t>(16, 2 * data_.size()));
     data_.push_back(default_);
   }
   void swap(size_t i0, size_t i1) override { std::swap(data_[i0], data_[i1]); }
