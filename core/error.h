@@ -1,6 +1,8 @@
 // Error types of MeshPipe. Each maps onto one Python exception in the bindings:
 // FormatError -> ValueError, IoError -> OSError, BudgetError -> MemoryError,
-// Cancelled -> KeyboardInterrupt, TopologyError -> ValueError.
+// Cancelled -> KeyboardInterrupt, TopologyError -> ValueError, InvalidArgument -> ValueError,
+// OutOfRange -> IndexError, Busy -> ValueError,
+// BufferInUse -> BufferError.
 #pragma once
 
 #include <cstdint>
@@ -42,6 +44,26 @@ class IoError : public Error {
 class InvalidArgument : public Error {
  public:
   using Error::Error;
+};
+
+/// A handle or index that names no element of the mesh (Python: IndexError).
+class OutOfRange : public InvalidArgument {
+ public:
+  using InvalidArgument::InvalidArgument;
+};
+
+/// A call on a mesh refused because another operation is using the mesh (a call from inside
+/// its callback, or from another thread) (Python: ValueError).
+class Busy : public InvalidArgument {
+ public:
+  using InvalidArgument::InvalidArgument;
+};
+
+/// A change of a mesh's element arrays refused while numpy views of them exist (Python:
+/// BufferError, as bytearray raises when resized while exported).
+class BufferInUse : public Busy {
+ public:
+  using Busy::Busy;
 };
 
 /// The memory budget cannot be met.

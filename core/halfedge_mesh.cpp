@@ -5,6 +5,7 @@
 #include "core/halfedge_mesh.h"
 
 #include <algorithm>
+#include <atomic>
 #include <sstream>
 
 namespace meshpipe {
@@ -34,12 +35,20 @@ void HalfedgeMesh::bind_internal() {
   fdeleted_ = Property<Face, uint8_t>(fprops_.get<uint8_t>("mp:fdeleted"));
 }
 
+uint64_t HalfedgeMesh::new_uid() {
+  static std::atomic<uint64_t> next{1};
+  return next.fetch_add(1, std::memory_order_relaxed);
+}
+
 HalfedgeMesh::HalfedgeMesh(const HalfedgeMesh& o) {
   *this = o;
 }
 
 HalfedgeMesh& HalfedgeMesh::operator=(const HalfedgeMesh& o) {
   if (this == &o) return *this;
+  uid_ = new_uid();
+  ++edits_;
+  ++renumberings_;
   chunk_id_ = o.chunk_id_;
   vprops_ = o.vprops_;
   hprops_ = o.hprops_;
@@ -82,7 +91,7 @@ void HalfedgeMesh::reserve(size_t nv, size_t ne, size_t nf) {
 
 void HalfedgeMesh::clear() {
   uint32_t id = chunk_id_;
-  *this = HalfedgeMesh(id);
+  *this = HalfedgeMesh(id);  // a new uid
 }
 
 // ------------------------------------------------------------------ construction
@@ -90,6 +99,7 @@ void HalfedgeMesh::clear() {
 Vertex HalfedgeMesh::add_vertex(const Vec3& p) {
   if (vprops_.size() >= kInvalid - 1) throw BudgetError("too many vertices for one chunk");
   vprops_.push_back();
+  ++edits_;
   Vertex v = vh(static_cast<uint32_t>(vprops_.size() - 1));
   points_[v] = p;
   return v;
@@ -100,6 +110,7 @@ Halfedge HalfedgeMesh::new_edge(Vertex start, Vertex end) {
   eprops_.push_back();
   hprops_.push_back();
   hprops_.push_back();
+  ++edits_;
   Halfedge h0 = hh(static_cast<uint32_t>(hprops_.size() - 2));
   Halfedge h1 = hh(static_cast<uint32_t>(hprops_.size() - 1));
   set_vertex(h0, end);
@@ -110,6 +121,7 @@ Halfedge HalfedgeMesh::new_edge(Vertex start, Vertex end) {
 Face HalfedgeMesh::new_face() {
   if (fprops_.size() >= kInvalid - 1) throw BudgetError("too many faces for one chunk");
   fprops_.push_back();
+  ++edits_;
   return fh(static_cast<uint32_t>(fprops_.size() - 1));
 }
 
@@ -327,6 +339,7 @@ void HalfedgeMesh::delete_vertex(Vertex v) {
   std::vector<Face> incident = faces(v);
   for (Face f : incident) delete_face(f);
   if (!is_deleted(v)) {
+    ++edits_;
     vdeleted_[v] = 1;
     ++deleted_vertices_;
     has_garbage_ = true;
@@ -343,6 +356,7 @@ void HalfedgeMesh::delete_edge(Edge e) {
 
 void HalfedgeMesh::delete_face(Face f) {
   if (is_deleted(f)) return;
+  ++edits_;
   fdeleted_[f] = 1;
   ++deleted_faces_;
   has_garbage_ = true;
@@ -406,6 +420,8 @@ void HalfedgeMesh::delete_face(Face f) {
 
 void HalfedgeMesh::garbage_collection() {
   if (!has_garbage_) return;
+  ++edits_;
+  ++renumberings_;
   const size_t nv = vertices_size(), ne = edges_size(), nf = faces_size();
 
   // Old index -> new index (kInvalid for deleted), keeping relative order.

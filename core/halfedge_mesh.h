@@ -88,6 +88,17 @@ class HalfedgeMesh {
 
   uint32_t chunk_id() const { return chunk_id_; }
 
+  // ---------------------------------------------------------------- identity and changes
+  // For holders of indices into the mesh (selections, iterators, numpy views in Python) to
+  // tell whether what they hold still means what it meant.
+  /// Unique among the meshes of the process; a copy, clear() and assignment give a new one,
+  /// a move keeps it.
+  uint64_t uid() const { return uid_; }
+  /// Changes whenever elements are added, deleted or garbage-collected.
+  uint64_t edits() const { return edits_; }
+  /// Changes whenever indices change meaning (garbage collection, clear, assignment).
+  uint64_t renumberings() const { return renumberings_; }
+
   // ---------------------------------------------------------------- construction
 
   /// Add an isolated vertex at `p`.
@@ -434,7 +445,10 @@ class HalfedgeMesh {
   static const std::string& check_name(const std::string& name);
   static std::vector<std::string> user_names(const PropertyContainer& c);
 
+  static uint64_t new_uid();
+
   uint32_t chunk_id_;
+  uint64_t uid_ = new_uid(), edits_ = 0, renumberings_ = 0;
   PropertyContainer vprops_, hprops_, eprops_, fprops_;
   VertexProperty<Vec3> points_;
   Property<Vertex, VConn> vconn_;

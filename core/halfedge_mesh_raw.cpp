@@ -54,6 +54,7 @@ void HalfedgeMesh::import_connectivity(const MeshConnectivity& c) {
   if (nv >= kNone || nh >= kNone || nf >= kNone)
     throw InvalidArgument("import_connectivity: too many elements for one chunk");
 
+  ++edits_;
   // Check everything before touching the mesh.
   for (size_t i = 0; i < nv; ++i)
     if (c.vertex_halfedge[i] != kNone && c.vertex_halfedge[i] >= nh)

@@ -48,6 +48,7 @@ BuildReport HalfedgeMesh::build_from_polygons(const uint64_t* offsets, const uin
   if (faces_size() != 0 || edges_size() != 0)
     throw InvalidArgument("build_from_polygons: the mesh already has faces");
   if (has_garbage_) garbage_collection();
+  ++edits_;
   BuildReport r;
   const size_t nv0 = vertices_size();
   r.input_vertices = nv0;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <algorithm>
+#include <atomic>
 #include <memory>
 #include <string>
 #include <typeinfo>
@@ -70,9 +71,20 @@ class BasePropertyArray {
   virtual PropertyType type() const = 0;
   virtual const std::type_info& type_info() const = 0;
   const std::string& name() const { return name_; }
+  /// True while a mesh holds the array; false once it was removed from the mesh (or the mesh
+  /// was cleared, replaced or destroyed). A detached array keeps its values but no longer
+  /// follows the mesh.
+  bool attached() const { return attached_; }
+  void set_attached(bool a) { attached_ = a; }
+  /// Holders of raw pointers into the buffer (numpy views) count themselves here while they
+  /// live, so that code about to resize the array can refuse (the array itself does not look).
+  int exports() const { return exports_.load(std::memory_order_relaxed); }
+  void add_export(int delta) const { exports_.fetch_add(delta, std::memory_order_relaxed); }
 
  private:
   std::string name_;
+  bool attached_ = false;
+  mutable std::atomic<int> exports_{0};
 };
 
 template <class T>
@@ -155,14 +167,28 @@ class PropertyContainer {
   PropertyContainer(const PropertyContainer& o) { *this = o; }
   PropertyContainer& operator=(const PropertyContainer& o) {
     if (this != &o) {
-      arrays_.clear();
-      for (auto& a : o.arrays_) arrays_.push_back(a->clone());
+      clear();
+      for (auto& a : o.arrays_) adopt(a->clone());
       size_ = o.size_;
     }
     return *this;
   }
-  PropertyContainer(PropertyContainer&&) = default;
-  PropertyContainer& operator=(PropertyContainer&&) = default;
+  PropertyContainer(PropertyContainer&& o) noexcept
+      : arrays_(std::move(o.arrays_)), size_(o.size_) {
+    o.arrays_.clear();
+    o.size_ = 0;
+  }
+  PropertyContainer& operator=(PropertyContainer&& o) noexcept {
+    if (this != &o) {
+      clear();
+      arrays_ = std::move(o.arrays_);
+      size_ = o.size_;
+      o.arrays_.clear();
+      o.size_ = 0;
+    }
+    return *this;
+  }
+  ~PropertyContainer() { clear(); }
 
   /// Add a property; throws InvalidArgument if the name is taken.
   template <class T>
@@ -170,7 +196,7 @@ class PropertyContainer {
     if (find(name)) throw InvalidArgument("property '" + name + "' already exists");
     auto a = std::make_shared<PropertyArray<T>>(name, def);
     a->resize(size_);
-    arrays_.push_back(a);
+    adopt(a);
     return a;
   }
   /// The property of that name and type, or null.
@@ -201,7 +227,7 @@ class PropertyContainer {
     }
     auto a = like.empty_clone();
     a->resize(size_);
-    arrays_.push_back(a);
+    adopt(a);
     return a;
   }
   std::shared_ptr<BasePropertyArray> find(const std::string& name) const {
@@ -213,6 +239,7 @@ class PropertyContainer {
     auto it =
         std::find_if(arrays_.begin(), arrays_.end(), [&](auto& a) { return a->name() == name; });
     if (it == arrays_.end()) return false;
+    (*it)->set_attached(false);
     arrays_.erase(it);
     return true;
   }
@@ -244,11 +271,17 @@ class PropertyContainer {
     for (auto& a : arrays_) a->swap(i0, i1);
   }
   void clear() {
+    for (auto& a : arrays_) a->set_attached(false);
     arrays_.clear();
     size_ = 0;
   }
 
  private:
+  void adopt(std::shared_ptr<BasePropertyArray> a) {
+    a->set_attached(true);
+    arrays_.push_back(std::move(a));
+  }
+
   std::vector<std::shared_ptr<BasePropertyArray>> arrays_;
   size_t size_ = 0;
 };

@@ -23,6 +23,7 @@ struct ChunkedMesh::Impl {
   uint64_t n_vertices = 0, n_faces = 0, n_edges = 0, n_boundary_edges = 0;
   // In-memory meshes can be edited through their chunk: counted on demand, from the chunk.
   bool live_counts = false;
+  std::atomic<uint64_t> epoch{0};
   mutable std::mutex seam_index_mutex;
   mutable std::shared_ptr<const SeamIndex> seam_index;
   // chunk -> its seam vertices sorted by global id (for finding a copy by global id)
@@ -154,7 +155,12 @@ std::shared_ptr<const SeamIndex> ChunkedMesh::seam_index() const {
   return impl_->seam_index;
 }
 
+uint64_t ChunkedMesh::epoch() const {
+  return impl_->epoch.load();
+}
+
 void ChunkedMesh::connectivity_changed() {
+  ++impl_->epoch;
   {
     std::lock_guard<std::mutex> lock(impl_->seam_index_mutex);
     impl_->seam_index.reset();
@@ -449,8 +455,46 @@ uint32_t find_copy(const Chunk& chunk, const std::vector<std::pair<uint64_t, uin
 }
 }  // namespace
 
+namespace {
+const char* kind_title(ElementKind k) {
+  static const char* n[] = {"Vertex", "Halfedge", "Edge", "Face"};
+  return n[int(k)];
+}
+const char* kind_plural(ElementKind k) {
+  static const char* n[] = {"vertices", "halfedges", "edges", "faces"};
+  return n[int(k)];
+}
+std::string handle_text(Handle h, ElementKind k) {
+  return std::string(kind_title(k)) + "(" + std::to_string(h.chunk()) + ":" +
+         (h.is_valid() ? std::to_string(h.idx()) : std::string("-1")) + ")";
+}
+}  // namespace
+
+ChunkedMesh::Pin ChunkedMesh::pin_element(Handle h, ElementKind k) const {
+  if (!h.is_valid()) throw OutOfRange(handle_text(h, k) + " is the invalid handle");
+  if (h.chunk() >= n_chunks())
+    throw OutOfRange(handle_text(h, k) + " is not an element of this mesh: it has " +
+                     std::to_string(n_chunks()) + " chunks");
+  Pin p = pin(h.chunk());
+  const HalfedgeMesh& m = p->mesh;
+  const size_t n = k == ElementKind::Vertex     ? m.vertices_size()
+                   : k == ElementKind::Halfedge ? m.halfedges_size()
+                   : k == ElementKind::Edge     ? m.edges_size()
+                                                : m.faces_size();
+  if (h.idx() >= n)
+    throw OutOfRange(handle_text(h, k) + " is not an element of this mesh: chunk " +
+                     std::to_string(h.chunk()) + " has " + std::to_string(n) + " " +
+                     kind_plural(k));
+  const bool deleted = k == ElementKind::Vertex     ? m.is_deleted(Vertex(h.id()))
+                       : k == ElementKind::Face     ? m.is_deleted(Face(h.id()))
+                       : k == ElementKind::Halfedge ? m.is_deleted(Halfedge(h.id()))
+                                                    : m.is_deleted(Edge(h.id()));
+  if (deleted) throw InvalidArgument(handle_text(h, k) + " is deleted");
+  return p;
+}
+
 Vertex ChunkedMesh::canonical(Vertex v) const {
-  Pin p = pin(v.chunk());
+  Pin p = pin_element(v, ElementKind::Vertex);
   const int64_t s = p->seams.find_vertex(v.idx());
   if (s < 0) return v;
   const uint32_t owner = p->seams.vertex_owner[s];
@@ -478,11 +522,11 @@ Vertex ChunkedMesh::canonical(Vertex v) const {
 }
 
 uint64_t ChunkedMesh::global_id(Vertex v) const {
-  return pin(v.chunk())->global_ids[v.idx()];
+  return pin_element(v, ElementKind::Vertex)->global_ids[v.idx()];
 }
 
 Vec3 ChunkedMesh::position(Vertex v) const {
-  return pin(v.chunk())->mesh.position(v);
+  return pin_element(v, ElementKind::Vertex)->mesh.position(v);
 }
 
 namespace {
@@ -507,7 +551,7 @@ Halfedge continue_boundary(const ChunkedMesh& m, Halfedge x, Rotate rotate) {
 }  // namespace
 
 Halfedge ChunkedMesh::next_halfedge(Halfedge h) const {
-  Pin p = pin(h.chunk());
+  Pin p = pin_element(h, ElementKind::Halfedge);
   const Halfedge x = p->mesh.next_halfedge(h);
   if (!p->mesh.is_boundary(h)) return x;  // face loops stay in their chunk
   return continue_boundary(*this, x, [](const HalfedgeMesh& m, Halfedge y) {
@@ -516,7 +560,7 @@ Halfedge ChunkedMesh::next_halfedge(Halfedge h) const {
 }
 
 Halfedge ChunkedMesh::prev_halfedge(Halfedge h) const {
-  Pin p = pin(h.chunk());
+  Pin p = pin_element(h, ElementKind::Halfedge);
   const Halfedge x = p->mesh.prev_halfedge(h);
   if (!p->mesh.is_boundary(h)) return x;
   return continue_boundary(*this, x, [](const HalfedgeMesh& m, Halfedge y) {
@@ -525,7 +569,7 @@ Halfedge ChunkedMesh::prev_halfedge(Halfedge h) const {
 }
 
 Halfedge ChunkedMesh::opposite_halfedge(Halfedge h) const {
-  Pin p = pin(h.chunk());
+  Pin p = pin_element(h, ElementKind::Halfedge);
   const Halfedge o = p->mesh.opposite_halfedge(h);
   if (!p->mesh.is_boundary(o)) return o;
   const int64_t b = p->seams.find_border(o.idx());
@@ -534,16 +578,16 @@ Halfedge ChunkedMesh::opposite_halfedge(Halfedge h) const {
 }
 
 Vertex ChunkedMesh::to_vertex(Halfedge h) const {
-  return canonical(pin(h.chunk())->mesh.to_vertex(h));
+  return canonical(pin_element(h, ElementKind::Halfedge)->mesh.to_vertex(h));
 }
 Vertex ChunkedMesh::from_vertex(Halfedge h) const {
-  return canonical(pin(h.chunk())->mesh.from_vertex(h));
+  return canonical(pin_element(h, ElementKind::Halfedge)->mesh.from_vertex(h));
 }
 Face ChunkedMesh::face(Halfedge h) const {
-  return pin(h.chunk())->mesh.face(h);
+  return pin_element(h, ElementKind::Halfedge)->mesh.face(h);
 }
 Halfedge ChunkedMesh::halfedge(Face f) const {
-  return pin(f.chunk())->mesh.halfedge(f);
+  return pin_element(f, ElementKind::Face)->mesh.halfedge(f);
 }
 
 Halfedge ChunkedMesh::halfedge(Vertex v) const {
@@ -563,7 +607,7 @@ Halfedge ChunkedMesh::halfedge(Vertex v) const {
 
 std::vector<Vertex> ChunkedMesh::vertices(Face f) const {
   std::vector<Vertex> out;
-  Pin p = pin(f.chunk());
+  Pin p = pin_element(f, ElementKind::Face);
   for (Vertex v : p->mesh.vertices(f)) out.push_back(canonical(v));
   return out;
 }
@@ -621,12 +665,12 @@ bool ChunkedMesh::is_boundary(Vertex v) const {
 }
 
 bool ChunkedMesh::is_boundary(Halfedge h) const {
-  Pin p = pin(h.chunk());
+  Pin p = pin_element(h, ElementKind::Halfedge);
   return p->mesh.is_boundary(h) && p->seams.find_border(h.idx()) < 0;
 }
 
 bool ChunkedMesh::is_boundary(Face f) const {
-  Pin p = pin(f.chunk());
+  Pin p = pin_element(f, ElementKind::Face);
   for (Halfedge h : p->mesh.halfedges(f))
     if (is_boundary(opposite_halfedge(h))) return true;
   return false;

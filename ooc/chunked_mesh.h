@@ -80,6 +80,8 @@ class ChunkedMesh {
     Chunk* memory_ = nullptr;  // set for an in-memory chunk
   };
   Pin pin(uint32_t chunk) const;
+  /// The chunk of element `h` of kind `k`, pinned, after checking the handle (see traversal).
+  Pin pin_element(Handle h, ElementKind k) const;
 
   /// Run `fn` on every chunk in parallel (TBB), as many at once as the budget allows.
   /// @param progress  fraction of chunks done; false cancels (throws Cancelled)
@@ -120,6 +122,9 @@ class ChunkedMesh {
   /// drops the seam index and cached lookups, and recounts (an in-memory mesh recounts on
   /// demand anyway).
   void connectivity_changed();
+  /// Changes at every connectivity_changed(): what holds handles or per-element data of the
+  /// mesh (selections, iterators) compares it to know it still fits.
+  uint64_t epoch() const;
   /// Set the exact counts after an operation that computed them (a store's manifest too).
   /// Replace the chunks by merged groups of consecutive chunks: group g holds chunks
   /// [first[g], first[g+1]) and becomes chunk g, built by `merge` from its members (read-only;
@@ -152,6 +157,10 @@ class ChunkedMesh {
                   uint64_t seam_vertices);
 
   // ---------------------------------------------------------------- traversal
+  // Every call below checks its handle: OutOfRange for the invalid handle or one that names no
+  // element (a chunk or index beyond the mesh: a handle of another mesh, or of this one before
+  // a deletion renumbered it), InvalidArgument for a deleted element.
+
   /// The canonical handle of a vertex copy.
   Vertex canonical(Vertex v) const;
   uint64_t global_id(Vertex v) const;

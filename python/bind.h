@@ -74,9 +74,15 @@ std::string handle_repr(H h) {
   return s + ')';
 }
 
-/// Raise IndexError unless `h` indexes an element of `m` (deleted ones included).
+/// Raises Busy (ValueError) if an operation that conflicts with the call `what` runs on `mesh`
+/// (see bind_guard.h).
+void check_idle(const void* mesh, const char* what, bool write);
+
+/// Raise IndexError unless `h` indexes an element of `m` (deleted ones included), ValueError
+/// if an operation is changing `m`.
 template <class H>
 void check(const HalfedgeMesh& m, H h) {
+  check_idle(&m, "this call", false);
   if (!m.is_valid(h))
     throw py::index_error(handle_repr(h) + " is not an element of this mesh (" +
                           std::to_string(KindName<H>::size(m)) + " " + KindName<H>::plural + ")");

@@ -893,54 +893,96 @@ void bind_chunked_class(py::module_& m) {
         return py::iter(l);
       },
       py::arg("of") = py::none(), "faces(): every face; faces(vertex): the faces around it.");
+  // The accessors release the GIL: one called from a select_*_where predicate may wait for
+  // room in the cache while another worker, holding a pin, waits for the GIL.
+  const auto nogil = py::call_guard<py::gil_scoped_release>();
   c.def(
       "position", [](const PyChunked& p, Vertex v) { return p.mesh->position(v); },
-      py::arg("vertex"), "Position of a vertex.");
+      py::arg("vertex"), nogil, "Position of a vertex.");
   c.def(
       "global_id", [](const PyChunked& p, Vertex v) { return p.mesh->global_id(v); },
-      py::arg("vertex"), "The vertex's id in the imported file (seam copies share it).");
+      py::arg("vertex"), nogil,
+      "The vertex's global id, shared by its seam copies: its index in the imported file, or\n"
+      "for a vertex the import split off a non-manifold one (or one added later) 2**63 +\n"
+      "chunk * 2**32 + its index in the chunk.");
   c.def(
       "next_halfedge", [](const PyChunked& p, Halfedge h) { return p.mesh->next_halfedge(h); },
-      py::arg("halfedge"), "Next halfedge in the face (or along the boundary, across seams).");
+      py::arg("halfedge"), nogil,
+      "Next halfedge in the face (or along the boundary, across seams).");
   c.def(
       "prev_halfedge", [](const PyChunked& p, Halfedge h) { return p.mesh->prev_halfedge(h); },
-      py::arg("halfedge"), "Previous halfedge.");
+      py::arg("halfedge"), nogil, "Previous halfedge.");
   c.def(
       "opposite_halfedge",
       [](const PyChunked& p, Halfedge h) { return p.mesh->opposite_halfedge(h); },
-      py::arg("halfedge"), "The opposite halfedge, in the neighbour chunk across a seam.");
+      py::arg("halfedge"), nogil, "The opposite halfedge, in the neighbour chunk across a seam.");
   c.def(
       "from_vertex", [](const PyChunked& p, Halfedge h) { return p.mesh->from_vertex(h); },
-      py::arg("halfedge"), "Vertex at the halfedge's origin (canonical handle).");
+      py::arg("halfedge"), nogil, "Vertex at the halfedge's origin (canonical handle).");
   c.def(
       "to_vertex", [](const PyChunked& p, Halfedge h) { return p.mesh->to_vertex(h); },
-      py::arg("halfedge"), "Vertex the halfedge points to.");
+      py::arg("halfedge"), nogil, "Vertex the halfedge points to.");
   c.def(
       "face", [](const PyChunked& p, Halfedge h) { return p.mesh->face(h); }, py::arg("halfedge"),
-      "Face of a halfedge (invalid on the boundary).");
+      nogil, "Face of a halfedge (invalid on the boundary).");
   c.def(
-      "edge", [](const PyChunked&, Halfedge h) { return Edge(h.chunk(), h.idx() >> 1); },
-      py::arg("halfedge"), "Edge of a halfedge.");
+      "edge",
+      [](const PyChunked& p, Halfedge h) {
+        p.mesh->pin_element(h, ElementKind::Halfedge);
+        return Edge(h.chunk(), h.idx() >> 1);
+      },
+      py::arg("halfedge"), nogil, "Edge of a halfedge.");
   c.def(
       "halfedge",
       [](const PyChunked& p, py::object x, unsigned i) -> py::object {
-        if (py::isinstance<Face>(x)) return py::cast(p.mesh->halfedge(x.cast<Face>()));
+        if (py::isinstance<Face>(x)) {
+          const Face f = x.cast<Face>();
+          py::gil_scoped_release r;
+          const Halfedge h = p.mesh->halfedge(f);
+          py::gil_scoped_acquire a;
+          return py::cast(h);
+        }
         if (py::isinstance<Edge>(x)) {
           if (i > 1) throw py::index_error("halfedge(edge, i): i must be 0 or 1");
           const Edge e = x.cast<Edge>();
+          {
+            py::gil_scoped_release r;
+            p.mesh->pin_element(e, ElementKind::Edge);
+          }
           return py::cast(Halfedge(e.chunk(), (e.idx() << 1) | i));
         }
-        return py::cast(p.mesh->halfedge(x.cast<Vertex>()));
+        if (!py::isinstance<Vertex>(x))
+          throw py::type_error("halfedge: a Face, Edge or Vertex is expected, not " +
+                               std::string(py::str(py::type::of(x).attr("__name__"))));
+        const Vertex v = x.cast<Vertex>();
+        Halfedge h;
+        {
+          py::gil_scoped_release r;
+          h = p.mesh->halfedge(v);
+        }
+        return py::cast(h);
       },
       py::arg("element"), py::arg("i") = 0,
-      "halfedge(face): one of its halfedges; halfedge(vertex): an outgoing one;\n"
-      "halfedge(edge, i): its halfedge i (0 or 1).");
+      "halfedge(face): one of its halfedges; halfedge(vertex): an outgoing one (the invalid\n"
+      "handle for a vertex no face uses); halfedge(edge, i): its halfedge i (0 or 1).");
   c.def(
       "is_boundary",
       [](const PyChunked& p, py::object x) {
-        if (py::isinstance<Vertex>(x)) return p.mesh->is_boundary(x.cast<Vertex>());
-        if (py::isinstance<Halfedge>(x)) return p.mesh->is_boundary(x.cast<Halfedge>());
-        if (py::isinstance<Face>(x)) return p.mesh->is_boundary(x.cast<Face>());
+        if (py::isinstance<Vertex>(x)) {
+          const Vertex v = x.cast<Vertex>();
+          py::gil_scoped_release r;
+          return p.mesh->is_boundary(v);
+        }
+        if (py::isinstance<Halfedge>(x)) {
+          const Halfedge h = x.cast<Halfedge>();
+          py::gil_scoped_release r;
+          return p.mesh->is_boundary(h);
+        }
+        if (py::isinstance<Face>(x)) {
+          const Face f = x.cast<Face>();
+          py::gil_scoped_release r;
+          return p.mesh->is_boundary(f);
+        }
         throw py::type_error("is_boundary: a Vertex, Halfedge or Face is expected");
       },
       py::arg("element"), "True mesh boundary (never a chunk seam).");

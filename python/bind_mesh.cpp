@@ -7,21 +7,43 @@
 #include <pybind11/numpy.h>
 
 #include "bind.h"
+#include "bind_guard.h"
 
 namespace meshpipe::python {
 
 namespace {
 
-// Python iteration. The mesh can change between two steps of a Python loop (even be garbage-
-// collected or cleared), so the iterators below re-check every index against the mesh's
-// current sizes before using it: a stale iterator stops early instead of reading out of bounds.
-// They walk exactly as HalfedgeMesh::Range and HalfedgeMesh::Circulator do.
+// Python iteration. The mesh can change between two steps of a Python loop: elements may be
+// added or deleted (marked) meanwhile, and the iterators re-check every index against the
+// mesh's current sizes; once the mesh renumbered its elements (garbage collection, clear), an
+// iterator made before raises ValueError. They walk exactly as HalfedgeMesh::Range and
+// HalfedgeMesh::Circulator do.
+
+/// Refuses a call that resizes the mesh's arrays while an operation uses the mesh or numpy
+/// views of its arrays exist.
+void grow_check(const HalfedgeMesh& m, const char* what) {
+  check_idle(&m, what, true);
+  check_no_views(m, what);
+}
+
+/// The mesh's identity and renumbering count when an iterator was made.
+struct Made {
+  uint64_t uid, renumberings;
+  explicit Made(const HalfedgeMesh& m) : uid(m.uid()), renumberings(m.renumberings()) {}
+  void check(const HalfedgeMesh& m) const {
+    if (m.uid() != uid || m.renumberings() != renumberings)
+      throw py::value_error(
+          "the mesh was garbage-collected, cleared or replaced since this iterator was made: "
+          "iterate again");
+  }
+};
 
 /// All elements of kind H that are not deleted, in index order.
 template <class H>
 struct ElementIterator {
   const HalfedgeMesh* m;
   uint32_t i;
+  Made made;
   void skip() {
     if (!m->has_garbage()) return;
     const size_t n = KindName<H>::size(*m);
@@ -29,6 +51,7 @@ struct ElementIterator {
   }
   H operator*() const { return H(m->chunk_id(), i); }
   ElementIterator& operator++() {
+    made.check(*m);
     ++i;
     skip();
     return *this;
@@ -37,6 +60,7 @@ struct ElementIterator {
 struct ElementEnd {};
 template <class H>
 bool operator==(const ElementIterator<H>& it, ElementEnd) {
+  it.made.check(*it.m);
   return it.i >= KindName<H>::size(*it.m);
 }
 
@@ -47,6 +71,7 @@ struct LoopIterator {
   const HalfedgeMesh* m;
   Halfedge start, h;
   size_t steps;
+  Made made;
   auto operator*() const { return Get()(*m, h); }
   LoopIterator& operator++() {
     if (h.is_valid() && h.idx() < m->halfedges_size())
@@ -60,6 +85,7 @@ struct LoopIterator {
 struct LoopEnd {};
 template <bool FaceLoop, class Get>
 bool operator==(const LoopIterator<FaceLoop, Get>& it, LoopEnd) {
+  it.made.check(*it.m);
   return !it.h.is_valid() || it.h.idx() >= it.m->halfedges_size() ||
          (it.steps > 0 && it.h == it.start) || it.steps > it.m->halfedges_size();
 }
@@ -74,7 +100,7 @@ struct Same {
 /// Python iterator over all live elements of kind H (the caller keeps the mesh alive).
 template <class H>
 py::iterator iterate_all(const HalfedgeMesh& m) {
-  ElementIterator<H> first{&m, 0};
+  ElementIterator<H> first{&m, 0, Made(m)};
   first.skip();
   return py::make_iterator(first, ElementEnd{});
 }
@@ -82,7 +108,7 @@ py::iterator iterate_all(const HalfedgeMesh& m) {
 /// Python iterator over a loop starting at `start` (empty if `start` is invalid).
 template <bool FaceLoop, class Get>
 py::iterator iterate_loop(const HalfedgeMesh& m, Halfedge start) {
-  return py::make_iterator(LoopIterator<FaceLoop, Get>{&m, start, start, 0}, LoopEnd{});
+  return py::make_iterator(LoopIterator<FaceLoop, Get>{&m, start, start, 0, Made(m)}, LoopEnd{});
 }
 
 /// Per-kind methods: is_valid, is_deleted, is_boundary, and the all-elements iterator.
@@ -124,18 +150,19 @@ void bind_kind(MeshClass& c) {
   c.def(
       K::plural, [](const HalfedgeMesh& m) { return iterate_all<H>(m); }, py::keep_alive<0, 1>(),
       ("Iterator over all " + std::string(K::plural) +
-       " that are not deleted, in index order. Changing the mesh while iterating is\n"
-       "memory-safe but the handles seen after garbage_collection() are renumbered ones.")
+       " that are not deleted, in index order. Elements may be added or deleted while\n"
+       "iterating; after garbage_collection() or clear() the iterator raises ValueError.")
           .c_str());
 }
 
-py::array points_view(py::object self) {
-  auto& m = self.cast<HalfedgeMesh&>();
-  auto& p = m.positions();
-  return py::array_t<double>(
-      {static_cast<py::ssize_t>(p.size()), py::ssize_t(3)},
-      {static_cast<py::ssize_t>(sizeof(Vec3)), static_cast<py::ssize_t>(sizeof(double))},
-      p.empty() ? nullptr : p.data()->data(), self);
+py::array points_view(HalfedgeMesh& m) {
+  check_idle(&m, "points", false);
+  auto a = m.get_vertex_property<Vec3>("mp:point").array();
+  const auto& p = a->vector();
+  return export_view(a, py::dtype::of<double>(),
+                     {static_cast<py::ssize_t>(p.size()), py::ssize_t(3)},
+                     {static_cast<py::ssize_t>(sizeof(Vec3)), py::ssize_t(sizeof(double))},
+                     p.empty() ? nullptr : p.data()->data(), true);
 }
 
 py::array_t<int64_t> face_indices(const HalfedgeMesh& m) {
@@ -264,8 +291,14 @@ MeshClass bind_mesh(py::module_& m) {
                "array or a list of index sequences (polygons of any size). Non-manifold input\n"
                "is repaired as when loading a file (see `build_report` on the result).\n"
                "Raises ValueError on bad shapes or out-of-range indices.");
-  c.def("add_vertex", &HalfedgeMesh::add_vertex, py::arg("position"),
-        "Add an isolated vertex at `position` (a Vec3 or 3 numbers); returns its handle.");
+  c.def(
+      "add_vertex",
+      [](HalfedgeMesh& mesh, const Vec3& p) {
+        grow_check(mesh, "add_vertex");
+        return mesh.add_vertex(p);
+      },
+      py::arg("position"),
+      "Add an isolated vertex at `position` (a Vec3 or 3 numbers); returns its handle.");
   auto check_verts = [](const HalfedgeMesh& mesh, std::initializer_list<Vertex> vs) {
     for (Vertex v : vs) check(mesh, v);
   };
@@ -273,6 +306,7 @@ MeshClass bind_mesh(py::module_& m) {
       "add_triangle",
       [check_verts](HalfedgeMesh& mesh, Vertex v0, Vertex v1, Vertex v2) {
         check_verts(mesh, {v0, v1, v2});
+        grow_check(mesh, "add_triangle");
         return mesh.add_triangle(v0, v1, v2);
       },
       py::arg("v0"), py::arg("v1"), py::arg("v2"),
@@ -282,6 +316,7 @@ MeshClass bind_mesh(py::module_& m) {
       "add_quad",
       [check_verts](HalfedgeMesh& mesh, Vertex v0, Vertex v1, Vertex v2, Vertex v3) {
         check_verts(mesh, {v0, v1, v2, v3});
+        grow_check(mesh, "add_quad");
         return mesh.add_quad(v0, v1, v2, v3);
       },
       py::arg("v0"), py::arg("v1"), py::arg("v2"), py::arg("v3"),
@@ -290,15 +325,28 @@ MeshClass bind_mesh(py::module_& m) {
       "add_face",
       [](HalfedgeMesh& mesh, const std::vector<Vertex>& vertices) {
         for (Vertex v : vertices) check(mesh, v);
+        grow_check(mesh, "add_face");
         return mesh.add_face(vertices);
       },
       py::arg("vertices"),
       "Add a polygon of 3 or more distinct vertices in counter-clockwise order. Raises\n"
       "ValueError for fewer than 3 vertices, TopologyError (a ValueError) on a repeated vertex\n"
       "or a complex vertex/edge, IndexError on bad handles.");
-  c.def("reserve", &HalfedgeMesh::reserve, py::arg("n_vertices"), py::arg("n_edges"),
-        py::arg("n_faces"), "Reserve room for this many elements.");
-  c.def("clear", &HalfedgeMesh::clear, "Remove every element and every property.");
+  c.def(
+      "reserve",
+      [](HalfedgeMesh& mesh, size_t nv, size_t ne, size_t nf) {
+        grow_check(mesh, "reserve");
+        mesh.reserve(nv, ne, nf);
+      },
+      py::arg("n_vertices"), py::arg("n_edges"), py::arg("n_faces"),
+      "Reserve room for this many elements.");
+  c.def(
+      "clear",
+      [](HalfedgeMesh& mesh) {
+        grow_check(mesh, "clear");
+        mesh.clear();
+      },
+      "Remove every element and every property.");
 
   // ------------------------------------------------------------------ counts
   c.def("n_vertices", &HalfedgeMesh::n_vertices, "Number of vertices that are not deleted.");
@@ -531,15 +579,17 @@ MeshClass bind_mesh(py::module_& m) {
       "set_position",
       [](HalfedgeMesh& mesh, Vertex v, const Vec3& p) {
         check(mesh, v);
+        check_idle(&mesh, "set_position", true);
         mesh.position(v) = p;
       },
       py::arg("vertex"), py::arg("position"), "Move the vertex to `position`.");
   c.def("points", &points_view,
         "The positions as an (vertices_size(), 3) float64 numpy array that VIEWS the mesh's\n"
         "storage (no copy): row i is vertex i, deleted vertices included; writing to it moves\n"
-        "the vertices. The view keeps the mesh alive but is INVALIDATED (dangling) by anything\n"
-        "that reallocates the storage: add_vertex, add_face..., garbage_collection, clear.\n"
-        "Take a new view after such calls (or copy it: mesh.points().copy()).");
+        "the vertices. While a view (or an array made from it without copying) exists, calls\n"
+        "that would resize the mesh's arrays (add_vertex, add_face..., garbage_collection,\n"
+        "clear, delete, simplify) raise BufferError, as a bytearray does: `del` the view or\n"
+        "keep a copy (mesh.points().copy()).");
   c.def("face_indices", &face_indices,
         "The faces of a triangle mesh as a new (n_faces(), 3) int64 array of vertex indices\n"
         "(rows of points()), deleted faces skipped. ValueError if a face is not a triangle.");
@@ -554,6 +604,7 @@ MeshClass bind_mesh(py::module_& m) {
       "delete_vertex",
       [](HalfedgeMesh& mesh, Vertex v) {
         check(mesh, v);
+        check_idle(&mesh, "delete_vertex", true);
         mesh.delete_vertex(v);
       },
       py::arg("vertex"), "Mark the vertex and every face around it deleted.");
@@ -561,6 +612,7 @@ MeshClass bind_mesh(py::module_& m) {
       "delete_edge",
       [](HalfedgeMesh& mesh, Edge e) {
         check(mesh, e);
+        check_idle(&mesh, "delete_edge", true);
         mesh.delete_edge(e);
       },
       py::arg("edge"), "Mark the faces of the edge (and so the edge) deleted.");
@@ -568,22 +620,39 @@ MeshClass bind_mesh(py::module_& m) {
       "delete_face",
       [](HalfedgeMesh& mesh, Face f) {
         check(mesh, f);
+        check_idle(&mesh, "delete_face", true);
         mesh.delete_face(f);
       },
       py::arg("face"),
       "Mark the face deleted; edges and vertices left without faces are deleted with it.");
-  c.def("garbage_collection", &HalfedgeMesh::garbage_collection,
-        py::call_guard<py::gil_scoped_release>(),
-        "Remove deleted elements for good, compacting every property in step. Survivors keep\n"
-        "their relative order but get new indices: old handles and numpy views are invalid.");
   c.def(
-      "check_topology", [](const HalfedgeMesh& mesh) { return mesh.check_topology().errors; },
-      py::call_guard<py::gil_scoped_release>(),
+      "garbage_collection",
+      [](HalfedgeMesh& mesh) {
+        if (!mesh.has_garbage()) return;
+        grow_check(mesh, "garbage_collection");
+        MeshUse use(&mesh, "garbage_collection", Use::Write);
+        py::gil_scoped_release release;
+        mesh.garbage_collection();
+      },
+      "Remove deleted elements for good, compacting every property in step. Survivors keep\n"
+      "their relative order but get new indices: old handles and numpy views are invalid.");
+  c.def(
+      "check_topology",
+      [](const HalfedgeMesh& mesh) {
+        MeshUse use(&mesh, "check_topology", Use::Read);
+        py::gil_scoped_release release;
+        return mesh.check_topology().errors;
+      },
       "Validate the whole halfedge structure. Returns a list of problems (at most 100), each\n"
       "naming the element; an empty list means the structure is valid.");
   c.def(
-      "is_valid_topology", [](const HalfedgeMesh& mesh) { return mesh.check_topology().ok(); },
-      py::call_guard<py::gil_scoped_release>(), "True if check_topology() finds no problem.");
+      "is_valid_topology",
+      [](const HalfedgeMesh& mesh) {
+        MeshUse use(&mesh, "is_valid_topology", Use::Read);
+        py::gil_scoped_release release;
+        return mesh.check_topology().ok();
+      },
+      "True if check_topology() finds no problem.");
   return c;
 }
 

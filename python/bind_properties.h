@@ -10,6 +10,7 @@
 #include <pybind11/numpy.h>
 
 #include "bind.h"
+#include "bind_guard.h"
 
 namespace meshpipe::python {
 
@@ -109,8 +110,19 @@ std::string property_class_name() {
   return std::string(KindName<H>::title) + TypeName<T>::title + "Property";
 }
 
+/// Raises KeyError if the mesh no longer holds the property's array.
+template <class H, class T>
+const Property<H, T>& attached(const Property<H, T>& p) {
+  if (!p.array()->attached())
+    throw py::key_error(property_class_name<H, T>() + " '" + p.name() +
+                        "' was removed from its mesh (or the mesh was cleared, replaced or "
+                        "deleted): get it from the mesh again");
+  return p;
+}
+
 template <class H, class T>
 T& checked(Property<H, T>& p, H h) {
+  attached(p);
   if (!h.is_valid() || h.idx() >= p.vector().size())
     throw py::index_error(handle_repr(h) + " out of range of property '" + p.name() + "' (" +
                           std::to_string(p.vector().size()) + " elements)");
@@ -119,19 +131,19 @@ T& checked(Property<H, T>& p, H h) {
 
 /// numpy view (no copy) of a property array; the array object keeps the property alive.
 template <class H, class T>
-py::array property_view(py::object self) {
-  auto& p = self.cast<Property<H, T>&>();
-  auto& v = p.vector();
+py::array property_view(const Property<H, T>& p) {
+  attached(p);
+  const auto& v = p.vector();
   const auto n = static_cast<py::ssize_t>(v.size());
   if constexpr (TypeName<T>::components == 1) {
-    return py::array_t<T>({n}, {static_cast<py::ssize_t>(sizeof(T))},
-                          v.empty() ? nullptr : v.data(), self);
+    return export_view(p.array(), py::dtype::of<T>(), {n}, {static_cast<py::ssize_t>(sizeof(T))},
+                       v.empty() ? nullptr : v.data(), true);
   } else {
     static_assert(sizeof(T) == TypeName<T>::components * sizeof(double));
-    return py::array_t<double>(
-        {n, static_cast<py::ssize_t>(TypeName<T>::components)},
+    return export_view(
+        p.array(), py::dtype::of<double>(), {n, static_cast<py::ssize_t>(TypeName<T>::components)},
         {static_cast<py::ssize_t>(sizeof(T)), static_cast<py::ssize_t>(sizeof(double))},
-        v.empty() ? nullptr : v.data()->data(), self);
+        v.empty() ? nullptr : v.data()->data(), true);
   }
 }
 
@@ -145,7 +157,7 @@ void bind_property_class(py::module_& m) {
   py::class_<P> c(
       m, cname.c_str(),
       ("A " + type + " property on the " + kind + "s of a mesh, indexed by " + KindName<H>::title +
-       " handles. It stays usable (detached) after the mesh drops it.")
+       " handles. Once the mesh drops it (remove_*, clear), using it raises KeyError.")
           .c_str());
   c.def_property_readonly(
       "name", [](const P& p) { return p.name(); }, "The property's name.");
@@ -159,7 +171,7 @@ void bind_property_class(py::module_& m) {
       "default_value", [](const P& p) -> T { return p.array()->default_value(); },
       "Value of new elements.");
   c.def(
-      "__len__", [](const P& p) { return p.vector().size(); },
+      "__len__", [](const P& p) { return attached(p).vector().size(); },
       ("Number of values (the mesh's " + std::string(KindName<H>::plural) +
        "_size(), deleted elements included).")
           .c_str());
@@ -178,12 +190,12 @@ void bind_property_class(py::module_& m) {
               : "The values as an (n, " + std::to_string(TypeName<T>::components) +
                     ") float64 numpy array that VIEWS the property (no copy):\nwriting to it "
                     "changes the property.") +
-      " Invalidated (dangling) when the mesh adds or removes\nelements of this kind "
-      "(add_*, garbage_collection, clear): take a new view then.";
+      " While it exists, calls that resize the mesh's arrays\nraise BufferError (see "
+      "Mesh.points()).";
   c.def("array", &property_view<H, T>, array_doc.c_str());
   c.def(
       "__array__",
-      [](py::object self, py::object dtype, py::object /*copy*/) {
+      [](const P& self, py::object dtype, py::object /*copy*/) {
         py::array view = property_view<H, T>(self);
         if (dtype.is_none()) return py::object(view);
         return py::object(view.attr("astype")(dtype));
@@ -194,15 +206,17 @@ void bind_property_class(py::module_& m) {
       "tolist",
       [](const P& p) {
         py::list l;
-        for (const T& v : p.vector()) l.append(py::cast(v));
+        for (const T& v : attached(p).vector()) l.append(py::cast(v));
         return l;
       },
       "All values, in index order, as a list (copies).");
   c.def(
       "__repr__",
       [](const P& p) {
-        return property_class_name<H, T>() + "('" + p.name() +
-               "', size=" + std::to_string(p.vector().size()) + ")";
+        return property_class_name<H, T>() + "('" + p.name() + "', " +
+               (p.array()->attached() ? "size=" + std::to_string(p.vector().size())
+                                      : std::string("removed from its mesh")) +
+               ")";
       },
       "\"VertexFloatProperty('name', size=n)\".");
 }
@@ -217,6 +231,7 @@ void bind_property_methods(MeshClass& c) {
   const std::string what = type + " " + kind + " property";
   c.def(("add_" + stem).c_str(),
         [](HalfedgeMesh& m, const std::string& name, const T& def) {
+          check_idle(&m, "add_property", true);
           return K::template add<T>(m, name, def);
         },
         py::arg("name"), py::arg("default_value") = zero_value<T>(),
@@ -235,6 +250,7 @@ void bind_property_methods(MeshClass& c) {
         ("The " + what + " called `name`, or None if there is none of that type.").c_str());
   c.def((kind + "_" + type + "_property").c_str(),
         [](HalfedgeMesh& m, const std::string& name, const T& def) {
+          check_idle(&m, "get_or_add_property", true);
           return K::template get_or_add<T>(m, name, def);
         },
         py::arg("name"), py::arg("def_val") = zero_value<T>(),
@@ -249,17 +265,19 @@ void bind_property_methods(MeshClass& c) {
         py::arg("name"), ("True if the mesh has a " + what + " called `name`.").c_str());
   c.def(("remove_" + stem).c_str(),
         [](HalfedgeMesh& m, const P& p) {
+          check_idle(&m, "remove_property", true);
           // Only remove the very array `p` holds, not a newer property that took its name.
           if (!p || K::template get<T>(m, p.name()).array() != p.array()) return false;
           return K::template remove<T>(m, p);
         },
         py::arg("property"),
         ("Remove the " + what +
-         " from the mesh; False if the mesh does not hold it. The\n"
-         "Python object stays usable, detached from the mesh.")
+         " from the mesh; False if the mesh does not hold it. Using\n"
+         "the Python object afterwards raises KeyError.")
             .c_str());
   c.def(("remove_" + stem).c_str(),
         [](HalfedgeMesh& m, const std::string& name) {
+          check_idle(&m, "remove_property", true);
           if (is_internal_name(name) || !K::template get<T>(m, name)) return false;
           return K::remove(m, name);
         },

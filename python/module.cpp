@@ -1,4 +1,6 @@
 // The _meshpipe extension module: exception translation and the order of the bindings.
+#include <pybind11/numpy.h>
+
 #include "bind.h"
 
 #ifndef MESHPIPE_VERSION
@@ -32,7 +34,8 @@ void bind_exceptions(py::module_& m) {
       "A file is malformed. The message names the file and the line or byte offset; the\n"
       "attributes `file` and `where` hold them separately. Subclass of ValueError.");
 
-  // Most derived first. InvalidArgument -> ValueError, IoError -> OSError,
+  // Most derived first. OutOfRange -> IndexError, BufferInUse -> BufferError,
+  // InvalidArgument -> ValueError, IoError -> OSError,
   // BudgetError -> MemoryError, Cancelled -> KeyboardInterrupt, other meshpipe errors ->
   // RuntimeError.
   py::register_exception_translator([](std::exception_ptr p) {
@@ -45,6 +48,10 @@ void bind_exceptions(py::module_& m) {
       exc.attr("file") = e.file();
       exc.attr("where") = e.where();
       PyErr_SetObject(g_format_error, exc.ptr());
+    } catch (const OutOfRange& e) {
+      PyErr_SetString(PyExc_IndexError, e.what());
+    } catch (const BufferInUse& e) {
+      PyErr_SetString(PyExc_BufferError, e.what());
     } catch (const InvalidArgument& e) {
       PyErr_SetString(PyExc_ValueError, e.what());
     } catch (const IoError& e) {
@@ -55,6 +62,9 @@ void bind_exceptions(py::module_& m) {
       PyErr_SetString(PyExc_KeyboardInterrupt, e.what());
     } catch (const Error& e) {
       PyErr_SetString(PyExc_RuntimeError, e.what());
+    } catch (const py::cast_error& e) {
+      // an argument of the wrong type met inside a binding (x.cast<T>()): the caller's error
+      PyErr_SetString(PyExc_TypeError, e.what());
     }
   });
 }
@@ -67,6 +77,12 @@ PYBIND11_MODULE(_meshpipe, m) {
       "MeshPipe core bindings: Vec2/Vec3/Vec4, element handles, the halfedge Mesh with typed\n"
       "properties, and mesh file I/O. Import the `meshpipe` package rather than this module.";
   m.attr("__version__") = MESHPIPE_VERSION;
+  // numpy and pybind11's table of its C API are set up here, while this thread holds the GIL
+  // and nothing else runs: done lazily by the first array a TBB worker makes, the import
+  // released the GIL half way and raced (and deadlocked) with the other workers.
+  py::module_::import("numpy");
+  (void)py::detail::npy_api::get();
+  (void)py::dtype::of<double>();
   bind_exceptions(m);
   bind_vec(m);
   bind_handles(m);

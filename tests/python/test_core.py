@@ -248,11 +248,14 @@ def test_property_forms_for_every_kind_and_type(kind, type_):
     with pytest.raises(ValueError):
         add("mp:secret")
 
-    # Removal: detaches the Python object; removing again is False.
+    # Removal: the Python object raises KeyError afterwards; removing again is False.
     assert remove(p)
     assert not has("p") and get("p") is None and getattr(mesh, f"{kind}_properties")() == []
     assert not remove(p) and not remove("p")
-    assert p[H(1)] == p[H(1)]  # detached but alive
+    with pytest.raises(KeyError, match="removed from its mesh"):  # never a detached copy
+        p[H(1)]
+    with pytest.raises(KeyError):
+        p[H(1)] = p.default_value
     fresh = get_or_add("p")
     assert len(fresh) == size
     assert not remove(p)  # a stale object does not remove the newer property of the same name
@@ -434,20 +437,25 @@ def test_iterators_and_counts():
     assert len(list(it)) == 16  # the iterator keeps the mesh alive
 
 
-def test_iterators_stay_memory_safe_when_the_mesh_changes():
+def test_iterators_raise_once_the_mesh_renumbers():
     mesh = grid(3)
     it = mesh.vertices()
     next(it)
-    for f in list(mesh.faces())[:10]:
+    for f in list(mesh.faces())[:10]:  # deleting while iterating is fine (marks only)
         mesh.delete_face(f)
+    assert all(mesh.is_valid(v) and not mesh.is_deleted(v) for v in mesh.vertices())
+    next(it)
     mesh.garbage_collection()
-    assert all(mesh.is_valid(v) for v in it)  # renumbered, but never out of range
+    with pytest.raises(ValueError, match="iterator was made"):
+        next(it)
     ring = mesh.vertices(Vertex(mesh.n_vertices() - 1))
     loop = mesh.halfedges(Face(0))
     faces = mesh.faces()
     next(ring), next(loop), next(faces)
     mesh.clear()
-    assert list(ring) == [] and list(loop) == [] and list(faces) == []
+    for stale in (ring, loop, faces):
+        with pytest.raises(ValueError, match="iterator was made"):
+            next(stale)
 
 
 def test_points_view_shares_memory():
