@@ -126,6 +126,7 @@ void grow_selection(const ChunkedMesh& mesh, Selection& sel, unsigned steps,
   for (unsigned s = 0; s < steps; ++s) {
     ProgressFn p;
     if (progress) p = [&](double f) { return progress((s + f) / steps); };
+    const Selection before = sel;
     if (sel.kind() == ElementKind::Vertex) {
       // neighbours along edges: vertex -> edge (any endpoint) -> vertex
       Selection e = convert_selection(mesh, sel, ElementKind::Edge, 1, p);
@@ -134,7 +135,9 @@ void grow_selection(const ChunkedMesh& mesh, Selection& sel, unsigned steps,
       Selection v = convert_selection(mesh, sel, ElementKind::Vertex, 1, p);
       sel.combine(convert_selection(mesh, v, sel.kind(), 1, p));
     }
+    if (sel == before) break;  // the fixpoint: every further step would do the same
   }
+  if (progress) progress(1.0);
 }
 
 void shrink_selection(const ChunkedMesh& mesh, Selection& sel, unsigned steps,

@@ -21,11 +21,13 @@ Selection convert_selection(const ChunkedMesh& mesh, const Selection& sel, Eleme
                             unsigned min_count = 1, const ProgressFn& progress = {});
 
 /// Grow `sel` by `steps` rings: each step adds every element sharing a vertex with a selected
-/// one (vertices: the neighbours along edges).
+/// one (vertices: the neighbours along edges). Stops early once a step changes nothing, so
+/// the cost is O(min(steps, rings to the fixpoint) x mesh), whatever `steps` is.
 void grow_selection(const ChunkedMesh& mesh, Selection& sel, unsigned steps = 1,
                     const ProgressFn& progress = {});
 /// Shrink `sel` by `steps` rings: each step removes every selected element sharing a vertex
-/// with an unselected one (the complement grown by one ring).
+/// with an unselected one (the complement grown by one ring); stops at the fixpoint as
+/// grow_selection does.
 void shrink_selection(const ChunkedMesh& mesh, Selection& sel, unsigned steps = 1,
                       const ProgressFn& progress = {});
 

@@ -19,6 +19,7 @@
 
 #include "bind.h"
 #include "bind_chunked.h"
+#include "bind_guard.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/export.h"
 #include "ooc/importer.h"
@@ -92,19 +93,27 @@ bool is_chunked(py::handle self) {
   return py::isinstance<PyChunked>(self);
 }
 
-/// Runs fn(ChunkedMesh&) on a Mesh or ChunkedMesh, with the GIL released if `nogil`.
+/// Runs fn(ChunkedMesh&) on a Mesh or ChunkedMesh, with the GIL released if `nogil`, as
+/// operation `what` using the mesh as `use` says. An in-memory Mesh is lent to the operation
+/// (moved out of the Python object meanwhile), so it is always used alone.
 template <class Fn>
-auto with_mesh(py::handle self, bool nogil, Fn&& fn) -> decltype(fn(std::declval<ChunkedMesh&>())) {
+auto with_mesh(py::handle self, const char* what, Use use, bool nogil, Fn&& fn)
+    -> decltype(fn(std::declval<ChunkedMesh&>())) {
   if (is_chunked(self)) {
     std::shared_ptr<ChunkedMesh> m = self.cast<PyChunked&>().mesh;
+    MeshUse guard(m.get(), what, use);
     if (nogil) {
       py::gil_scoped_release release;
       return fn(*m);
     }
     return fn(*m);
   }
+  if (!py::isinstance<HalfedgeMesh>(self))
+    throw py::type_error(std::string(what) + ": a Mesh or ChunkedMesh is expected, not " +
+                         std::string(py::str(py::type::of(self).attr("__name__"))));
   HalfedgeMesh& hm = self.cast<HalfedgeMesh&>();
   if (hm.chunk_id() != 0) throw py::value_error("a Mesh of chunk id 0 is expected");
+  MeshUse guard(&hm, what, Use::Write);
   ChunkedMesh::Borrowed b(hm);
   if (nogil) {
     py::gil_scoped_release release;
@@ -113,18 +122,60 @@ auto with_mesh(py::handle self, bool nogil, Fn&& fn) -> decltype(fn(std::declval
   return fn(*b);
 }
 
+/// Which mesh, and which version of it: what a selection must still match to be used.
+struct MeshVersion {
+  const void* key = nullptr;
+  uint64_t uid = 0, version = 0;
+  bool operator==(const MeshVersion& o) const {
+    return key == o.key && uid == o.uid && version == o.version;
+  }
+};
+
+MeshVersion version_of(py::handle self) {
+  if (is_chunked(self)) {
+    const ChunkedMesh* m = self.cast<PyChunked&>().mesh.get();
+    return {m, reinterpret_cast<uintptr_t>(m), m->epoch()};
+  }
+  const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
+  return {&hm, hm.uid(), hm.edits()};
+}
+
 // ------------------------------------------------------------------ selections
 
 struct PySelection {
   Selection sel;
   std::shared_ptr<const SeamIndex> index;
-  py::object mesh;  // the Mesh or ChunkedMesh it belongs to
+  py::object mesh;      // the Mesh or ChunkedMesh it belongs to
+  MeshVersion version;  // of `mesh` when the selection was made
 };
+
+/// `s`, after checking that its mesh has not changed since it was made (ValueError).
+PySelection& fresh(PySelection& s, const char* what) {
+  if (!(version_of(s.mesh) == s.version))
+    throw py::value_error(std::string(what) +
+                          ": the selection was made before the mesh changed (delete, simplify, "
+                          "add_*, garbage_collection...): make it again");
+  return s;
+}
+const PySelection& fresh(const PySelection& s, const char* what) {
+  return fresh(const_cast<PySelection&>(s), what);
+}
+
+/// `s`, after checking that it belongs to `self` (the very object: a selection of another Mesh
+/// or ChunkedMesh, even of the same store, is refused) and is fresh.
+PySelection& ours(py::handle self, PySelection& s, const char* what) {
+  if (!s.mesh.is(self))
+    throw py::value_error(std::string(what) + ": the selection belongs to another mesh (" +
+                          std::string(py::repr(s.mesh)) +
+                          "); use a selection of this one (Selection.save / load_selection "
+                          "carry one over to the same mesh opened again)");
+  return fresh(s, what);
+}
 template <int K>
 struct PySel : PySelection {};
 
-py::object wrap(Selection s, std::shared_ptr<const SeamIndex> ix, py::object mesh) {
-  PySelection p{std::move(s), std::move(ix), std::move(mesh)};
+py::object wrap(Selection s, std::shared_ptr<const SeamIndex> ix, py::object mesh, MeshVersion v) {
+  PySelection p{std::move(s), std::move(ix), std::move(mesh), v};
   switch (p.sel.kind()) {
     case ElementKind::Vertex:
       return py::cast(PySel<0>{std::move(p)});
@@ -137,16 +188,17 @@ py::object wrap(Selection s, std::shared_ptr<const SeamIndex> ix, py::object mes
   }
 }
 
-/// Runs fn(mesh) -> Selection and wraps the result with the mesh's current index.
+/// Runs fn(mesh) -> Selection as operation `what` (reading the mesh) and wraps the result
+/// with the mesh's current index and version.
 template <class Fn>
-py::object make_selection(py::object self, bool nogil, Fn&& fn) {
+py::object make_selection(py::object self, const char* what, bool nogil, Fn&& fn) {
   std::shared_ptr<const SeamIndex> ix;
-  Selection s = with_mesh(self, nogil, [&](ChunkedMesh& m) {
+  Selection s = with_mesh(self, what, Use::Read, nogil, [&](ChunkedMesh& m) {
     Selection r = fn(m);
     ix = m.seam_index();
     return r;
   });
-  return wrap(std::move(s), std::move(ix), self);
+  return wrap(std::move(s), std::move(ix), self, version_of(self));
 }
 
 const char* kind_lower(ElementKind k) {
@@ -187,6 +239,10 @@ py::object typed_handle(Handle h, ElementKind k) {
 }
 
 PySelection& other_of(PySelection& self, PySelection& o, const char* what) {
+  fresh(self, what);
+  fresh(o, what);
+  if (!o.mesh.is(self.mesh))
+    throw py::value_error(std::string(what) + ": the selections belong to different meshes");
   if (o.sel.kind() != self.sel.kind())
     throw py::value_error(std::string(what) + ": a " + element_kind_name(o.sel.kind()) +
                           "Selection cannot be combined with a " +
@@ -201,10 +257,15 @@ PySelection& other_of(PySelection& self, PySelection& o, const char* what) {
 /// The mesh for grow/shrink/flood: the argument if given (a mesh), else the selection's own.
 py::object mesh_arg(PySelection& s, py::object mesh) {
   if (mesh.is_none()) return s.mesh;
+  if (!is_chunked(mesh) && !py::isinstance<HalfedgeMesh>(mesh))
+    throw py::type_error("grow/shrink/flood: mesh must be a Mesh or ChunkedMesh, not " +
+                         std::string(py::str(py::type::of(mesh).attr("__name__"))));
+  ours(mesh, s, "grow/shrink/flood");
   return mesh;
 }
 
 void select_elements(PySelection& s, py::object elements, bool value) {
+  fresh(s, value ? "select" : "deselect");
   const ElementKind k = s.sel.kind();
   std::vector<Handle> hs;
   if (py::isinstance<Vertex>(elements) || py::isinstance<Halfedge>(elements) ||
@@ -224,7 +285,7 @@ void select_elements(PySelection& s, py::object elements, bool value) {
 
 /// Every chunk's mask concatenated (layout order), as a numpy bool array.
 py::array_t<bool> to_numpy(const PySelection& s, py::object chunk) {
-  const ChunkedBitset& b = s.sel.bits();
+  const ChunkedBitset& b = fresh(s, "to_numpy").sel.bits();
   if (!chunk.is_none()) {
     const uint32_t c = chunk.cast<uint32_t>();
     if (c >= b.n_chunks()) throw py::index_error("no chunk " + std::to_string(c));
@@ -242,7 +303,13 @@ py::array_t<bool> to_numpy(const PySelection& s, py::object chunk) {
 }
 
 void from_numpy(PySelection& s, py::object mask, py::object chunk) {
-  auto a = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(mask);
+  fresh(s, "from_numpy");
+  py::array given = py::array::ensure(mask);
+  if (!given || given.dtype().kind() != 'b')
+    throw py::type_error("from_numpy: a boolean array is expected, not " +
+                         (given ? "one of dtype " + std::string(py::str(given.dtype()))
+                                : std::string(py::str(py::type::of(mask).attr("__name__")))));
+  auto a = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(given);
   if (!a || a.ndim() != 1) throw py::value_error("from_numpy: a 1-d boolean array is expected");
   ChunkedBitset& b = s.sel.bits();
   const uint8_t* p = a.data();
@@ -286,17 +353,22 @@ void bind_selection(py::module_& m) {
       "A selection belongs to the connectivity it was made for: after a deletion make it again\n"
       "(using a stale one raises ValueError).");
   c.def(
-      "n_selected", [](const PySelection& s) { return count_selected(*s.index, s.sel); },
+      "n_selected",
+      [](const PySelection& s) { return count_selected(*s.index, fresh(s, "n_selected").sel); },
       "Number of selected elements (each seam vertex or border edge once).");
-  c.def("__len__", [](const PySelection& s) { return count_selected(*s.index, s.sel); });
-  c.def("__bool__", [](const PySelection& s) { return !s.sel.bits().none(); });
+  c.def("__len__",
+        [](const PySelection& s) { return count_selected(*s.index, fresh(s, "len").sel); });
+  c.def("__bool__", [](const PySelection& s) { return !fresh(s, "bool").sel.bits().none(); });
   c.def(
       "__repr__",
       [](const PySelection& s) {
+        if (!(version_of(s.mesh) == s.version))
+          return std::string(element_kind_name(s.sel.kind())) +
+                 "Selection (stale: made before its mesh changed)";
         return std::string(element_kind_name(s.sel.kind())) + "Selection (" +
                std::to_string(count_selected(*s.index, s.sel)) + ")";
       },
-      "\"VertexSelection (27463)\".");
+      "\"VertexSelection (27463)\" (\"... (stale: ...)\" once its mesh changed).");
   c.def_property_readonly(
       "kind", [](const PySelection& s) { return kind_lower(s.sel.kind()); },
       "\"vertex\", \"halfedge\", \"edge\" or \"face\".");
@@ -306,7 +378,7 @@ void bind_selection(py::module_& m) {
       "selected",
       [](const PySelection& s) {
         py::list out;
-        for (Handle h : selected_handles(*s.index, s.sel))
+        for (Handle h : selected_handles(*s.index, fresh(s, "selected").sel))
           out.append(typed_handle(h, s.sel.kind()));
         return out;
       },
@@ -315,7 +387,7 @@ void bind_selection(py::module_& m) {
       "__iter__",
       [](const PySelection& s) {
         py::list out;
-        for (Handle h : selected_handles(*s.index, s.sel))
+        for (Handle h : selected_handles(*s.index, fresh(s, "iter").sel))
           out.append(typed_handle(h, s.sel.kind()));
         return py::iter(out);
       },
@@ -323,6 +395,7 @@ void bind_selection(py::module_& m) {
   c.def(
       "is_selected",
       [](const PySelection& s, py::object h) {
+        fresh(s, "is_selected");
         Handle x = handle_of(h, s.sel.kind());
         if (!x.is_valid() || x.chunk() >= s.index->n_chunks() ||
             x.idx() >= s.index->layout(s.sel.kind())[x.chunk()])
@@ -350,14 +423,14 @@ void bind_selection(py::module_& m) {
   c.def(
       "clear",
       [](py::object self) {
-        self.cast<PySelection&>().sel.clear();
+        fresh(self.cast<PySelection&>(), "clear").sel.clear();
         return self;
       },
       "Deselect everything. Returns the selection.");
   c.def(
       "invert",
       [](py::object self) {
-        PySelection& s = self.cast<PySelection&>();
+        PySelection& s = fresh(self.cast<PySelection&>(), "invert");
         invert_selection(*s.index, s.sel);
         return self;
       },
@@ -402,7 +475,7 @@ void bind_selection(py::module_& m) {
     c.def(
         name,
         [op](py::object self, py::object mesh, unsigned steps) {
-          PySelection& s = self.cast<PySelection&>();
+          PySelection& s = fresh(self.cast<PySelection&>(), op == 0 ? "grow" : "shrink");
           if (py::isinstance<py::int_>(mesh)) {
             steps = mesh.cast<unsigned>();
             mesh = py::none();
@@ -410,7 +483,7 @@ void bind_selection(py::module_& m) {
           py::object target = mesh_arg(s, mesh);
           PyProgress progress(op == 0 ? "grow" : "shrink", is_chunked(target));
           ProgressFn p = progress.fn();
-          with_mesh(target, true, [&](ChunkedMesh& m) {
+          with_mesh(target, op == 0 ? "grow" : "shrink", Use::Read, true, [&](ChunkedMesh& m) {
             if (op == 0)
               grow_selection(m, s.sel, steps, p);
             else
@@ -424,11 +497,11 @@ void bind_selection(py::module_& m) {
   c.def(
       "flood",
       [](py::object self, py::object mesh) {
-        PySelection& s = self.cast<PySelection&>();
+        PySelection& s = fresh(self.cast<PySelection&>(), "flood");
         py::object target = mesh_arg(s, mesh);
         PyProgress progress("flood", is_chunked(target));
         ProgressFn p = progress.fn();
-        with_mesh(target, true, [&](ChunkedMesh& m) {
+        with_mesh(target, "flood", Use::Read, true, [&](ChunkedMesh& m) {
           flood_selection(m, s.sel, p);
           return 0;
         });
@@ -438,11 +511,21 @@ void bind_selection(py::module_& m) {
       "Grow to the whole connected component of every selected element (across chunks).\n"
       "Returns the selection.");
   c.def(
-      "copy", [](const PySelection& s) { return wrap(s.sel, s.index, s.mesh); },
+      "copy",
+      [](const PySelection& s) {
+        fresh(s, "copy");
+        return wrap(s.sel, s.index, s.mesh, s.version);
+      },
       "An independent copy.");
-  c.def("__copy__", [](const PySelection& s) { return wrap(s.sel, s.index, s.mesh); });
+  c.def("__copy__", [](const PySelection& s) {
+    fresh(s, "copy");
+    return wrap(s.sel, s.index, s.mesh, s.version);
+  });
   c.def(
-      "__eq__", [](const PySelection& a, const PySelection& b) { return a.sel == b.sel; },
+      "__eq__",
+      [](const PySelection& a, const PySelection& b) {
+        return a.mesh.is(b.mesh) && fresh(a, "==").sel == fresh(b, "==").sel;
+      },
       py::is_operator(), "Same kind, same mesh layout, same elements.");
   c.def("to_numpy", &to_numpy, py::arg("chunk") = py::none(),
         "The selection as a numpy bool array over element indices: of one chunk, or of every\n"
@@ -460,7 +543,7 @@ void bind_selection(py::module_& m) {
   c.def(
       "save",
       [](const PySelection& s, const std::string& path) {
-        const std::vector<uint8_t> b = selection_to_bytes(s.sel);
+        const std::vector<uint8_t> b = selection_to_bytes(fresh(s, "save").sel);
         FILE* f = std::fopen(path.c_str(), "wb");
         if (!f) throw IoError(path + ": cannot create: " + std::strerror(errno));
         const bool ok = std::fwrite(b.data(), 1, b.size(), f) == b.size();
@@ -481,26 +564,16 @@ void bind_selection(py::module_& m) {
 
 // ------------------------------------------------------------------ predicate arrays
 
-/// An (n, k) float64 numpy array over `data` that keeps `owner` alive.
-template <class T>
-py::array view(const std::shared_ptr<T>& owner, const double* data, size_t n, size_t k,
-               size_t stride_bytes) {
-  auto* keep = new std::shared_ptr<T>(owner);
-  py::capsule base(keep, [](void* p) { delete static_cast<std::shared_ptr<T>*>(p); });
-  py::array a(py::dtype::of<double>(), {static_cast<py::ssize_t>(n), static_cast<py::ssize_t>(k)},
-              {static_cast<py::ssize_t>(stride_bytes), static_cast<py::ssize_t>(sizeof(double))},
-              data, base);
-  py::detail::array_proxy(a.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
-  return a;
-}
-
 /// The array a select_*_where predicate gets for one chunk: vertex positions (a read-only view,
 /// no copy), or the centroids of faces / midpoints of edges and halfedges (computed).
 py::array predicate_array(const HalfedgeMesh& m, ElementKind k) {
   if (k == ElementKind::Vertex) {
     auto pts = m.get_vertex_property<Vec3>("mp:point").array();
     const auto& v = m.positions();
-    return view(pts, v.empty() ? nullptr : v.data()->data(), v.size(), 3, sizeof(Vec3));
+    return export_view(pts, py::dtype::of<double>(),
+                       {static_cast<py::ssize_t>(v.size()), py::ssize_t(3)},
+                       {static_cast<py::ssize_t>(sizeof(Vec3)), py::ssize_t(sizeof(double))},
+                       v.empty() ? nullptr : v.data()->data(), false);
   }
   const size_t n = detail::storage_size(m, k);
   py::array_t<double> out({static_cast<py::ssize_t>(n), py::ssize_t(3)});
@@ -542,17 +615,27 @@ Volume volume_of(py::handle v) {
 void predicate_mask(const py::function& fn, py::array arg, size_t n, uint32_t chunk,
                     uint8_t* mask) {
   py::object r = fn(arg);
-  auto a = py::array_t<uint8_t, py::array::c_style | py::array::forcecast>::ensure(r);
-  if (!a || a.ndim() != 1 || size_t(a.shape(0)) != n)
+  py::array a = py::array::ensure(r);  // any sequence numpy takes, in its own dtype
+  // Booleans only: a float or int array is most often a forgotten comparison (P[:, 2] instead
+  // of P[:, 2] > 0), which a cast would silently turn into "everything but exact zeros".
+  if (!a || a.dtype().kind() != 'b')
+    throw py::type_error(
+        "select_*_where: the predicate must return booleans (e.g. P[:, 2] > 0), not " +
+        (a ? "an array of dtype " + std::string(py::str(a.dtype()))
+           : std::string(py::str(py::type::of(r).attr("__name__")))) +
+        " (chunk " + std::to_string(chunk) + ")");
+  if (a.ndim() != 1 || size_t(a.shape(0)) != n)
     throw py::value_error("select_*_where: the predicate must return a boolean array of " +
                           std::to_string(n) + " entries (one per row of its argument) for chunk " +
                           std::to_string(chunk));
-  std::copy(a.data(), a.data() + n, mask);
+  auto b = py::array_t<bool, py::array::c_style>::ensure(a);
+  const bool* p = b.data();
+  for (size_t i = 0; i < n; ++i) mask[i] = p[i] ? 1 : 0;
 }
 
 /// A selection of an in-memory Mesh from a mask over its storage (deleted elements cleared).
 py::object from_mask(py::object self, ElementKind k, std::vector<uint8_t>& mask) {
-  return make_selection(self, false, [&](ChunkedMesh& m) {
+  return make_selection(self, "select", false, [&](ChunkedMesh& m) {
     Selection s = empty_selection(*m.seam_index(), k);
     s.bits().from_mask(0, mask.data(), mask.size());
     return s;
@@ -568,13 +651,14 @@ void add_selection_api(Class& c) {
     const std::string lo = kind_lower(k), pl = plural[int(k)];
     c.def(("empty_" + lo + "_selection").c_str(),
           [k](py::object self) {
-            return make_selection(
-                self, false, [&](ChunkedMesh& m) { return empty_selection(*m.seam_index(), k); });
+            return make_selection(self, "empty_selection", false, [&](ChunkedMesh& m) {
+              return empty_selection(*m.seam_index(), k);
+            });
           },
           ("A " + std::string(element_kind_name(k)) + "Selection with nothing selected.").c_str());
     c.def(("select_all_" + pl).c_str(),
           [k](py::object self) {
-            return make_selection(self, true,
+            return make_selection(self, "select_all", true,
                                   [&](ChunkedMesh& m) { return select_all(*m.seam_index(), k); });
           },
           ("Every " + lo + " (compact: a few bytes per chunk).").c_str());
@@ -582,7 +666,7 @@ void add_selection_api(Class& c) {
           [k](py::object self) {
             PyProgress progress("select boundary", is_chunked(self));
             ProgressFn p = progress.fn();
-            return make_selection(self, true,
+            return make_selection(self, "select_boundary", true,
                                   [&](ChunkedMesh& m) { return select_boundary(m, k, p); });
           },
           ("The " + pl +
@@ -595,14 +679,17 @@ void add_selection_api(Class& c) {
               // The Python mesh must stay usable inside the expression: no borrowing here.
               const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
               std::vector<uint8_t> mask(detail::storage_size(hm, k), 0);
-              detail::for_each_live(hm, k, [&](uint32_t i) {
-                mask[i] = py::bool_(fn(typed_handle(Handle(0u, i), k))).cast<bool>();
-              });
+              {
+                MeshUse use(&hm, "select_by_expr", Use::Read);
+                detail::for_each_live(hm, k, [&](uint32_t i) {
+                  mask[i] = py::bool_(fn(typed_handle(Handle(0u, i), k))).cast<bool>();
+                });
+              }
               return from_mask(self, k, mask);
             }
             PyProgress progress("select by expr", true);
             ProgressFn p = progress.fn();
-            return make_selection(self, false, [&](ChunkedMesh& m) {
+            return make_selection(self, "select_by_expr", false, [&](ChunkedMesh& m) {
               return select_by_expr(
                   m, k, [&](Handle h) { return py::bool_(fn(typed_handle(h, k))).cast<bool>(); },
                   p);
@@ -620,12 +707,15 @@ void add_selection_api(Class& c) {
               const HalfedgeMesh& hm = self.cast<const HalfedgeMesh&>();
               const size_t n = detail::storage_size(hm, k);
               std::vector<uint8_t> mask(n, 0);
-              predicate_mask(fn, predicate_array(hm, k), n, 0, mask.data());
+              {
+                MeshUse use(&hm, "select_where", Use::Read);
+                predicate_mask(fn, predicate_array(hm, k), n, 0, mask.data());
+              }
               return from_mask(self, k, mask);
             }
             PyProgress progress("select where", true);
             ProgressFn p = progress.fn();
-            return make_selection(self, true, [&](ChunkedMesh& m) {
+            return make_selection(self, "select_where", true, [&](ChunkedMesh& m) {
               return select_where(
                   m, k,
                   [&](const Chunk& ch, uint8_t* mask) {
@@ -653,7 +743,7 @@ void add_selection_api(Class& c) {
             const Volume v = volume_of(volume);
             PyProgress progress("select inside", is_chunked(self));
             ProgressFn p = progress.fn();
-            return make_selection(self, true,
+            return make_selection(self, "select_inside", true,
                                   [&](ChunkedMesh& m) { return select_inside(m, k, v, p); });
           },
           py::arg("volume"),
@@ -671,13 +761,14 @@ void add_selection_api(Class& c) {
       c.def(
           name.c_str(),
           [k, to](py::object self, PySelection& sel, unsigned min) {
+            ours(self, sel, "convert");
             if (sel.sel.kind() != k)
               throw py::value_error(std::string("expected a ") + element_kind_name(k) +
                                     "Selection, got a " + element_kind_name(sel.sel.kind()) +
                                     "Selection");
             PyProgress progress("convert", is_chunked(self));
             ProgressFn p = progress.fn();
-            return make_selection(self, true, [&](ChunkedMesh& m) {
+            return make_selection(self, "convert", true, [&](ChunkedMesh& m) {
               return convert_selection(m, sel.sel, to, min, p);
             });
           },
@@ -692,11 +783,13 @@ void add_selection_api(Class& c) {
   c.def(
       "delete",
       [](py::object self, PySelection& sel) {
+        ours(self, sel, "delete");
+        if (!is_chunked(self)) check_no_views(self.cast<const HalfedgeMesh&>(), "delete");
         PyProgress progress("delete", is_chunked(self));
         DeleteOptions o;
         o.progress = progress.fn();
-        DeleteResult r =
-            with_mesh(self, true, [&](ChunkedMesh& m) { return delete_selected(m, sel.sel, o); });
+        DeleteResult r = with_mesh(self, "delete", Use::Write, true,
+                                   [&](ChunkedMesh& m) { return delete_selected(m, sel.sel, o); });
         py::dict d;
         d["vertices_before"] = r.vertices_before;
         d["faces_before"] = r.faces_before;
@@ -722,7 +815,9 @@ void add_selection_api(Class& c) {
         o.face_property = face_property;
         o.progress = progress.fn();
         ComponentsResult r =
-            with_mesh(self, true, [&](ChunkedMesh& m) { return connected_components(m, o); });
+            with_mesh(self, "connected_components",
+                      vertex_property.empty() && face_property.empty() ? Use::Read : Use::Write,
+                      true, [&](ChunkedMesh& m) { return connected_components(m, o); });
         py::dict d;
         d["n_components"] = r.n_components;
         d["n_faces"] = r.n_faces;
@@ -739,7 +834,7 @@ void add_selection_api(Class& c) {
       [](py::object self, uint64_t min_faces, uint64_t min_vertices) {
         PyProgress progress("components", is_chunked(self));
         ProgressFn p = progress.fn();
-        return make_selection(self, true, [&](ChunkedMesh& m) {
+        return make_selection(self, "select_small_components", true, [&](ChunkedMesh& m) {
           return select_small_components(m, min_faces, min_vertices, p);
         });
       },
@@ -771,7 +866,7 @@ void add_selection_api(Class& c) {
           std::fclose(f);
           s = selection_from_bytes(bytes, name);
         }
-        return make_selection(self, false, [&](ChunkedMesh& m) {
+        return make_selection(self, "load_selection", false, [&](ChunkedMesh& m) {
           auto ix = m.seam_index();
           check_selection(*ix, s, "load_selection");
           sync_copies(*ix, s, CopyRule::Owner);
@@ -784,7 +879,9 @@ void add_selection_api(Class& c) {
       "changed.");
   c.def(
       "n_selected",
-      [](py::object, PySelection& sel) { return count_selected(*sel.index, sel.sel); },
+      [](py::object self, PySelection& sel) {
+        return count_selected(*sel.index, ours(self, sel, "n_selected").sel);
+      },
       py::arg("selection"), "selection.n_selected().");
 }
 
@@ -797,11 +894,16 @@ struct ChunkIter {
   uint32_t chunk = 0;
   std::vector<uint32_t> items;
   size_t pos = 0;
+  uint64_t epoch = 0;  // the mesh's when the iterator was made
   bool next(Handle& out) {
+    if (mesh->epoch() != epoch)
+      throw py::value_error(
+          "the mesh changed (delete, simplify...) since this iterator was made: iterate again");
     while (pos >= items.size()) {
       if (chunk >= mesh->n_chunks()) return false;
       items.clear();
       pos = 0;
+      py::gil_scoped_release release;  // the pin may wait for room (see the accessors)
       auto p = mesh->pin(chunk);
       if (kind == ElementKind::Vertex) {
         for (Vertex v : p->mesh.vertices())
@@ -820,6 +922,7 @@ ChunkIter make_iter(std::shared_ptr<ChunkedMesh> mesh, ElementKind kind) {
   ChunkIter it;
   it.mesh = std::move(mesh);
   it.kind = kind;
+  it.epoch = it.mesh->epoch();
   return it;
 }
 
@@ -989,6 +1092,7 @@ void bind_chunked_class(py::module_& m) {
   c.def(
       "commit",
       [](PyChunked& p) {
+        MeshUse use(p.mesh.get(), "commit", Use::Write);
         py::gil_scoped_release r;
         p.mesh->commit();
       },
@@ -1035,6 +1139,7 @@ void bind_chunked_class(py::module_& m) {
       [](PyChunked& p, const std::string& out) {
         ExportOptions o;
         o.memory_budget = p.mesh->cache() ? p.mesh->cache()->budget() : 0;
+        MeshUse use(p.mesh.get(), "export", Use::Read);
         py::gil_scoped_release r;
         export_store(p.path, out, o);
       },
@@ -1050,7 +1155,9 @@ void bind_chunked_class(py::module_& m) {
   });
   c.def(
       "save_selection",
-      [](PyChunked& p, PySelection& sel, const std::string& name) {
+      [](py::object self, PySelection& sel, const std::string& name) {
+        PyChunked& p = self.cast<PyChunked&>();
+        ours(self, sel, "save_selection");
         check_selection(*p.mesh->seam_index(), sel.sel, "save_selection");
         p.mesh->save_selection(name, sel.sel);
       },
@@ -1123,12 +1230,13 @@ void bind_compare(py::module_& m) {
             throw py::type_error("compare: a and b must be Mesh or ChunkedMesh, not " +
                                  std::string(py::str(py::type::of(x).attr("__name__"))));
         // a Mesh is lent as a store of one chunk (no copy; lent once if it is both)
-        const CompareResult r = with_mesh(a, false, [&](ChunkedMesh& ca) {
+        const CompareResult r = with_mesh(a, "compare", Use::Read, false, [&](ChunkedMesh& ca) {
           if (a.is(b)) {
             py::gil_scoped_release release;
             return compare_meshes(ca, ca, o);
           }
-          return with_mesh(b, true, [&](ChunkedMesh& cb) { return compare_meshes(ca, cb, o); });
+          return with_mesh(b, "compare", Use::Read, true,
+                           [&](ChunkedMesh& cb) { return compare_meshes(ca, cb, o); });
         });
         py::dict d;
         d["a_to_b"] = distance_stats(r.a_to_b);
@@ -1183,9 +1291,14 @@ void bind_simplification(py::module_& m) {
           o.cost = SimplifyCost::kQuadric;
         else
           throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
+        if (!is_chunked(mesh) && !py::isinstance<HalfedgeMesh>(mesh))
+          throw py::type_error("simplify: a Mesh or ChunkedMesh is expected, not " +
+                               std::string(py::str(py::type::of(mesh).attr("__name__"))));
         const PySelection* sel = nullptr;
         if (!selection.is_none()) {
-          sel = &selection.cast<const PySelection&>();
+          if (!py::isinstance<PySelection>(selection))
+            throw py::type_error("simplify: selection must be a VertexSelection or None");
+          sel = &ours(mesh, selection.cast<PySelection&>(), "simplify");
           if (sel->sel.kind() != ElementKind::Vertex)
             throw py::value_error(
                 "simplify: the selection must be a VertexSelection (the "
@@ -1196,19 +1309,15 @@ void bind_simplification(py::module_& m) {
         SimplifyResult r;
         if (is_chunked(mesh)) {
           auto cm = mesh.cast<PyChunked&>().mesh;
+          MeshUse use(cm.get(), "simplify", Use::Write);
           py::gil_scoped_release release;
           r = simplify(*cm, sel ? &sel->sel : nullptr, o);
         } else {
           HalfedgeMesh& hm = mesh.cast<HalfedgeMesh&>();
+          check_no_views(hm, "simplify");
+          MeshUse use(&hm, "simplify", Use::Write);
           std::vector<uint8_t> mask;
-          if (sel) {
-            if (sel->sel.bits().n_chunks() != 1 ||
-                sel->sel.bits().chunk_size(0) != hm.vertices_size())
-              throw py::value_error(
-                  "simplify: the selection is of another mesh, or was made "
-                  "before the mesh changed");
-            mask = sel->sel.bits().to_mask(0);
-          }
+          if (sel) mask = sel->sel.bits().to_mask(0);
           py::gil_scoped_release release;
           r = simplify(hm, sel ? &mask : nullptr, o);
         }

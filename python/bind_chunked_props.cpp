@@ -9,6 +9,7 @@
 #include <mutex>
 
 #include "bind_chunked.h"
+#include "bind_guard.h"
 #include "bind_properties.h"
 #include "core/selection.h"
 
@@ -391,6 +392,7 @@ void bind_family(py::class_<PyChunked>& c) {
     std::mutex mu;
     bool clash = false;
     {
+      MeshUse use(m.mesh.get(), "add_property", Use::Write);
       py::gil_scoped_release r;
       m.mesh->for_each_chunk_mut([&](Chunk& ch) {
         if (KindProps<H>::template get<T>(ch.mesh, name)) {
@@ -449,11 +451,15 @@ void bind_family(py::class_<PyChunked>& c) {
                                        ? prop.cast<std::string>()
                                        : prop.cast<ChunkedProperty&>().name;
           std::atomic<bool> any{false};
-          py::gil_scoped_release r;
-          m.mesh->for_each_chunk_mut([&](Chunk& ch) {
-            auto p = KindProps<H>::template get<T>(ch.mesh, name);
-            if (p && KindProps<H>::remove(ch.mesh, name)) any = true;
-          });
+          {
+            MeshUse use(m.mesh.get(), "remove_property", Use::Write);
+            py::gil_scoped_release r;
+            m.mesh->for_each_chunk_mut([&](Chunk& ch) {
+              auto p = KindProps<H>::template get<T>(ch.mesh, name);
+              if (p && KindProps<H>::remove(ch.mesh, name)) any = true;
+            });
+          }
+          if (any) update_schemas(m);
           return bool(any);
         },
         py::arg("property"), "Remove the property (given by object or name) from every chunk.");
@@ -467,6 +473,17 @@ void bind_kind_families(py::class_<PyChunked>& c) {
   bind_family<H, Vec2>(c);
   bind_family<H, Vec3>(c);
   bind_family<H, Vec4>(c);
+}
+
+std::vector<std::string> property_names(const PyChunked& m, const std::string& kind) {
+  std::vector<std::string> out;
+  if (m.mesh->n_chunks() == 0) return out;
+  auto pin = m.mesh->pin(0);
+  if (kind == "vertex") return KindProps<Vertex>::names(pin->mesh);
+  if (kind == "halfedge") return KindProps<Halfedge>::names(pin->mesh);
+  if (kind == "edge") return KindProps<Edge>::names(pin->mesh);
+  if (kind == "face") return KindProps<Face>::names(pin->mesh);
+  throw py::value_error("kind must be vertex, halfedge, edge or face");
 }
 
 }  // namespace
@@ -504,19 +521,14 @@ void bind_chunked_properties(py::module_& m, py::class_<PyChunked>& mesh) {
   bind_kind_families<Halfedge>(mesh);
   bind_kind_families<Edge>(mesh);
   bind_kind_families<Face>(mesh);
-  mesh.def(
-      "property_names",
-      [](const PyChunked& m, const std::string& kind) {
-        std::vector<std::string> out;
-        if (m.mesh->n_chunks() == 0) return out;
-        auto pin = m.mesh->pin(0);
-        if (kind == "vertex") return KindProps<Vertex>::names(pin->mesh);
-        if (kind == "halfedge") return KindProps<Halfedge>::names(pin->mesh);
-        if (kind == "edge") return KindProps<Edge>::names(pin->mesh);
-        if (kind == "face") return KindProps<Face>::names(pin->mesh);
-        throw py::value_error("kind must be vertex, halfedge, edge or face");
-      },
-      py::arg("kind"), "User property names of an element kind.");
+  mesh.def("property_names", &property_names, py::arg("kind"),
+           "User property names of an element kind.");
+  for (const char* kind : {"vertex", "halfedge", "edge", "face"})
+    mesh.def(
+        (std::string(kind) + "_properties").c_str(),
+        [kind](const PyChunked& m) { return property_names(m, kind); },
+        (std::string("Names of the ") + kind + " properties (as Mesh." + kind + "_properties()).")
+            .c_str());
 }
 
 }  // namespace meshpipe::python

@@ -13,7 +13,7 @@ namespace {
 struct State {
   int readers = 0;
   bool writer = false;
-  const char* what = "";  // the operation named in refusals (the latest registered)
+  const char* what = "";  // the operation named in refusals
 };
 
 // Calls check it without the GIL (accessors of a ChunkedMesh release it), hence the mutex;
@@ -40,11 +40,11 @@ MeshUse::MeshUse(const void* mesh, const char* what, Use use) : mesh_(mesh), use
     if (s.writer || (use == Use::Write && s.readers > 0)) refuse(what, s);
   }
   State& s = g_uses[mesh_];
+  if (!s.writer && s.readers == 0) s.what = what;  // name the outermost operation
   if (use == Use::Write)
     s.writer = true;
   else
     ++s.readers;
-  s.what = what;
   ++g_count;
 }
 

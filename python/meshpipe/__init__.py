@@ -138,4 +138,7 @@ def open(path, memory="", lenient=False):  # noqa: A001 (the public name of the 
         return ChunkedMesh.open(path, memory)
     if os.path.isdir(path):
         raise ValueError(f"{path}: a directory without manifest.json is not a MeshPipe store")
+    if not os.path.exists(path):
+        what = "store" if path.rstrip("/").endswith(".mps") else "file"
+        raise FileNotFoundError(f"{path}: no such {what}")
     return load(path, lenient=lenient)

@@ -262,19 +262,40 @@ def test_components_and_delete_agree(meshes):
     assert ra["faces"] < ra["faces_before"]
     same(mem.select_all_faces(), st.select_all_faces())
     same(mem.select_boundary_halfedges(), st.select_boundary_halfedges())
-    assert mem.n_boundary_edges() if hasattr(mem, "n_boundary_edges") else True
+    assert mem.select_boundary_edges().n_selected() == ra["boundary_edges"]
     assert st.n_boundary_edges() == ra["boundary_edges"]
 
 
-def test_stale_selection_raises(meshes):
+def test_stale_selection_raises(meshes, tmp_path):
     for mesh in meshes:
         s = mesh.select_all_faces()
+        t = mesh.select_boundary_faces()
         r = mesh.delete(mesh.select_faces_inside(mp.Sphere(mp.Vec3(-0.03, 0.1, 0.0), 0.05)))
         assert r["faces"] < r["faces_before"]
-        with pytest.raises(ValueError, match="before the mesh changed"):
-            mesh.face_to_vertex_selection(s)
-        with pytest.raises(ValueError, match="before the mesh changed"):
-            s.copy().combine(mesh.select_all_faces())
+        calls = [
+            lambda: mesh.face_to_vertex_selection(s),
+            lambda: s.copy(),
+            lambda: s.combine(mesh.select_all_faces()),
+            lambda: s.combine(t),  # two stale ones
+            lambda: mesh.select_all_faces().subtract(s),
+            lambda: s.n_selected(),
+            lambda: len(s),
+            lambda: s.selected(),
+            lambda: list(s),
+            lambda: s.invert(),
+            lambda: s.select(mp.Face(0)),
+            lambda: s.is_selected(mp.Face(0)),
+            lambda: s.to_numpy(),
+            lambda: s.grow(),
+            lambda: s.save(str(tmp_path / "stale.sel")),
+            lambda: mesh.delete(s),
+            lambda: mesh.n_selected(s),
+        ]
+        for call in calls:
+            with pytest.raises(ValueError, match="before the mesh changed"):
+                call()
+        assert "stale" in repr(s)
+        assert mesh.select_all_faces().n_selected() == r["faces"]  # fresh ones work
 
 
 def test_delete_commit_reopen(pair, tmp_path):
