@@ -12,6 +12,8 @@ foreach(part core ooc ops tools)
     target_compile_definitions(test_${part} PRIVATE
       MESHPIPE_SHARED_DATA="${MESHPIPE_SHARED_DATA}"
       MESHPIPE_BINARY_DIR="${PROJECT_BINARY_DIR}")
-    gtest_discover_tests(test_${part} DISCOVERY_TIMEOUT 60)
+    # a hang fails its test after 5 minutes instead of blocking the run (CTest's default is
+    # 10^7 s); the longest test takes about 30 s here
+    gtest_discover_tests(test_${part} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endif()
 endforeach()

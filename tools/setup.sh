@@ -22,6 +22,7 @@ PACKAGES=(
   python3-dev         # Python headers for the module
   python3-numpy       # numpy arrays in the Python API
   python3-pytest      # Python tests
+  python3-pytest-timeout  # a hanging Python test fails instead of blocking the run
   python3-tqdm        # progress bars in the Python API
   libgtest-dev        # C++ tests
   libbenchmark-dev    # C++ benchmarks

@@ -252,6 +252,7 @@ TEST(ChunkedBitset, OutOfRangeThrows) {
   EXPECT_THROW(ChunkedBitset({ChunkedBitset::kMaxChunkSize + 1}), InvalidArgument);
   try {
     b.set(0, 12);
+    ADD_FAILURE() << "set(0, 12) did not throw";
   } catch (const InvalidArgument& e) {
     EXPECT_NE(std::string(e.what()).find("index 12"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("10 elements"), std::string::npos) << e.what();
@@ -751,6 +752,7 @@ TEST(Selection, KindMismatchThrows) {
   EXPECT_THROW(v.subtract(f), InvalidArgument);
   try {
     v.combine(f);
+    ADD_FAILURE() << "combine of two kinds did not throw";
   } catch (const InvalidArgument& e) {
     EXPECT_NE(std::string(e.what()).find("VertexSelection with a FaceSelection"), std::string::npos)
         << e.what();

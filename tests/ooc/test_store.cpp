@@ -453,8 +453,8 @@ TEST(ChunkCodec, MemoryBytesCountsMeshIdsAndSeams) {
   EXPECT_GT(big.memory_bytes(), big.mesh.vertices_size() * (sizeof(Vec3) + 8));
 }
 
-TEST(ChunkCodec, LargeChunkRoundTripAndSpeed) {
-  // ~131k faces, the size of a typical chunk.
+TEST(ChunkCodec, LargeChunkRoundTrip) {
+  // ~131k faces, the size of a typical chunk (bench/bench_synth_codec measures its speed).
   for (Precision p : {Precision::Float32, Precision::Float64}) {
     Chunk c = grid_chunk(3, 256, p);
     auto n = c.mesh.vertex_property<Vec3>("normal");
@@ -462,20 +462,10 @@ TEST(ChunkCodec, LargeChunkRoundTripAndSpeed) {
       n[i] = to_float(Vec3(0, std::sin(i * 1e-3), 1));
     ASSERT_EQ(c.mesh.n_faces(), 131072u);
     uint64_t raw = 0;
-    auto t0 = std::chrono::steady_clock::now();
     std::vector<uint8_t> file = encode_chunk(c, &raw);
-    auto t1 = std::chrono::steady_clock::now();
+    EXPECT_LT(file.size(), raw);  // a grid compresses
     Chunk d = decode_chunk(file, "big.bin", 3);
-    auto t2 = std::chrono::steady_clock::now();
     expect_same_chunk(c, d);
-    const double mb = raw / 1e6;
-    const double enc = std::chrono::duration<double>(t1 - t0).count();
-    const double dec = std::chrono::duration<double>(t2 - t1).count();
-    std::cout << "[ speed    ] " << (p == Precision::Float32 ? "float32" : "float64")
-              << " chunk of 131072 faces: raw " << mb << " MB, file " << file.size() / 1e6
-              << " MB (ratio " << double(raw) / file.size() << "), encode " << mb / enc
-              << " MB/s, decode " << mb / dec << " MB/s, memory " << d.memory_bytes() / 1e6
-              << " MB\n";
   }
 }
 

@@ -463,20 +463,6 @@ TEST(Synth, ConstantMemory) {
   }
 }
 
-TEST(Synth, Speed) {
-  // Informational: generation rate into a sink that discards (no assertion on shared CI cores).
-  for (bool closed : {true, false}) {
-    DiscardSink sink;
-    const auto t0 = std::chrono::steady_clock::now();
-    const SynthStats s = synthesize_scan(sink, opts(4000000, closed));
-    const double sec = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::printf("[ synth    ] %s: %llu faces, %llu vertices in %.3f s = %.1f M faces/s\n",
-                closed ? "closed" : "open", (unsigned long long)s.faces,
-                (unsigned long long)s.vertices, sec, double(s.faces) / sec * 1e-6);
-    EXPECT_GT(s.faces, 0u);
-  }
-}
-
 // The shuffled copy has the same faces over the same positions, numbered far from the input.
 TEST(Synth, ShuffledVerticesKeepEveryFaceAndScatterTheNumbers) {
   SynthOptions so;
