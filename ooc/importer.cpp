@@ -60,6 +60,7 @@
 #include "ooc/chunk_codec.h"
 #include "ooc/mesh_io.h"
 #include "ooc/paged_file.h"
+#include "ooc/publish.h"
 #include "ooc/seam_match.h"
 #include "ooc/store.h"
 
@@ -753,10 +754,15 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
   const auto t0 = std::chrono::steady_clock::now();
   if (fs::exists(store_path))
     throw InvalidArgument(store_path + ": exists already; choose a new store name");
+  remove_stale_partials(store_path);  // what killed imports into this name left behind
+  // The store is built under a partial name and renamed into place once committed: a killed
+  // import leaves no store that looks finished (nor one that blocks the next import).
+  const std::string partial_store = partial_path(store_path);
   const uint64_t budget = opt.memory_budget ? opt.memory_budget : default_memory_budget();
   const uint64_t rss_at_start = current_rss_bytes();
   const uint32_t chunk_faces = std::max<uint32_t>(opt.chunk_faces, 64);
-  std::string tmp = opt.tmp_dir.empty() ? store_path + ".import-tmp" : opt.tmp_dir;
+  const std::string partial_tmp = opt.tmp_dir.empty() ? partial_path(store_path, "import-tmp") : "";
+  std::string tmp = opt.tmp_dir.empty() ? partial_tmp : opt.tmp_dir;
   static std::atomic<uint64_t> import_counter{0};
   tmp += "/meshpipe-import-" + std::to_string(::getpid()) + "-" + std::to_string(import_counter++);
   const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
@@ -931,7 +937,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
 
     lap("route");
     // ---------------------------------------------------------------- pass 4: build chunks
-    Store store = Store::create(store_path);
+    Store store = Store::create(partial_store);
     created_store = true;
     const ReadFd vfile(vpath), lfile(lpath), bfile(buckets.path());
 
@@ -1320,17 +1326,18 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
     }
     lap("write");
     store.commit();
-    created_store = false;  // committed: from here on, an error must not remove it
+    publish(partial_store, store_path);
+    created_store = false;  // published: from here on, an error must not remove it
     rep.temp_bytes = temp_bytes;
     std::error_code ec;
     fs::remove_all(tmp, ec);
-    if (opt.tmp_dir.empty()) fs::remove_all(store_path + ".import-tmp", ec);
+    if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
     if (opt.progress) opt.progress(1.0);
   } catch (...) {
     std::error_code ec;
     fs::remove_all(tmp, ec);
-    if (opt.tmp_dir.empty()) fs::remove_all(store_path + ".import-tmp", ec);
-    if (created_store) fs::remove_all(store_path, ec);
+    if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
+    if (created_store) fs::remove_all(partial_store, ec);
     throw;
   }
   rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -1,10 +1,16 @@
 #include "ooc/mesh_io.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cctype>
+#include <cerrno>
+#include <cstring>
 
 #include "ooc/obj_io.h"
 #include "ooc/ply_io.h"
+#include "ooc/publish.h"
 #include "ooc/stl_io.h"
 
 namespace meshpipe {
@@ -71,7 +77,10 @@ LoadResult load_mesh(const std::string& path, const ReadOptions& options) {
   return r;
 }
 
-std::unique_ptr<MeshSink> make_writer(const std::string& path, const WriteOptions& options) {
+namespace {
+
+/// The writer of one format opened on `path`.
+std::unique_ptr<MeshSink> format_writer(const std::string& path, const WriteOptions& options) {
   switch (format_from_path(path)) {
     case FileFormat::Ply: {
       PlyWriteOptions o;
@@ -97,6 +106,47 @@ std::unique_ptr<MeshSink> make_writer(const std::string& path, const WriteOption
     }
   }
   return nullptr;
+}
+
+/// Writes through a format writer opened on a partial name; end() publishes the file under
+/// its own name. Destroyed before (an error, a cancellation), it removes the partial file.
+class PublishingSink : public MeshSink {
+ public:
+  PublishingSink(const std::string& path, const WriteOptions& options)
+      : path_(path), partial_(partial_path(path)), inner_(format_writer(partial_, options)) {}
+  ~PublishingSink() override {
+    if (published_) return;
+    inner_.reset();  // closes the file
+    ::unlink(partial_.c_str());
+  }
+  void begin(const StreamHeader& h) override { inner_->begin(h); }
+  void vertices(const VertexBatch& b) override { inner_->vertices(b); }
+  void faces(const FaceBatch& b) override { inner_->faces(b); }
+  void end(const ReadStats& stats) override {
+    inner_->end(stats);  // writes the rest and closes, throwing if that fails
+    inner_.reset();
+    const int fd = ::open(partial_.c_str(), O_RDONLY | O_CLOEXEC);
+    if (fd < 0 || ::fsync(fd) != 0) {
+      const std::string why = std::strerror(errno);
+      if (fd >= 0) ::close(fd);
+      throw IoError("cannot write '" + path_ + "': fsync failed: " + why);
+    }
+    ::close(fd);
+    publish(partial_, path_);
+    published_ = true;
+  }
+
+ private:
+  std::string path_, partial_;
+  std::unique_ptr<MeshSink> inner_;
+  bool published_ = false;
+};
+
+}  // namespace
+
+std::unique_ptr<MeshSink> make_writer(const std::string& path, const WriteOptions& options) {
+  format_from_path(path);  // a bad name fails before anything is created
+  return std::make_unique<PublishingSink>(path, options);
 }
 
 void save_mesh(const HalfedgeMesh& mesh, const std::string& path, const WriteOptions& options) {

@@ -12,6 +12,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <set>
 
 #include "ooc/chunk_codec.h"
@@ -413,6 +414,25 @@ size_t Store::collect_garbage() {
   if (exists(mtmp) && ::unlink(mtmp.c_str()) == 0) ++removed;
   if (removed) fsync_dir(dir);
   return removed;
+}
+
+void clone_store(const std::string& from, const std::string& to) {
+  namespace fs = std::filesystem;
+  if (fs::exists(to)) throw InvalidArgument(to + ": exists already; choose a new store name");
+  Store src = Store::open(from);
+  fs::create_directories(fs::path(to) / "chunks");
+  auto link_or_copy = [&](const std::string& rel) {
+    std::error_code ec;
+    fs::create_hard_link(fs::path(from) / rel, fs::path(to) / rel, ec);
+    if (ec) fs::copy_file(fs::path(from) / rel, fs::path(to) / rel);
+  };
+  for (auto& c : src.manifest().chunks) link_or_copy(c.file);
+  for (auto& s : src.manifest().selections) link_or_copy(s.file);
+  Manifest m = src.manifest();
+  m.lod.clear();  // the levels' files stay behind
+  const std::string text = manifest_to_json(m);
+  write_file_atomic(to + "/manifest.json", to + "/manifest.json.tmp", text.data(), text.size());
+  fsync_dir(to + "/chunks");
 }
 
 }  // namespace meshpipe

@@ -119,6 +119,12 @@ class Store {
   std::unique_ptr<Impl> impl_;
 };
 
+/// Copy the committed generation of the store `from` (its chunks, saved selections and
+/// manifest; not its levels of detail) to a new store directory `to`. Chunk files are
+/// immutable, so they are hard-linked where the file system allows it, copied otherwise.
+/// @throws InvalidArgument if `to` exists; IoError if a file cannot be linked or copied
+void clone_store(const std::string& from, const std::string& to);
+
 /// What verify_store() found.
 struct VerifyReport {
   uint64_t chunks_checked = 0;

@@ -29,6 +29,7 @@
 #include "ops/compare.h"
 #include "ops/mesh_info.h"
 #include "ops/simplify.h"
+#include "ops/simplify_file.h"
 #include "tools/progress.h"
 #include "tools/synth.h"
 
@@ -248,18 +249,6 @@ int cmd_verify(int argc, char** argv) {
   return r.ok() ? 0 : 1;
 }
 
-/// Runs `fn`; if it throws, removes the half-written `out` before passing the error on.
-template <class Fn>
-auto removing_on_failure(const std::string& out, Fn&& fn) {
-  try {
-    return fn();
-  } catch (...) {
-    std::error_code ec;
-    std::filesystem::remove(out, ec);
-    throw;
-  }
-}
-
 int cmd_convert(int argc, char** argv) {
   Args a = parse(argc, argv, 2, {"ply-format"}, {"lenient", "stl-ascii"});
   if (a.positional.size() != 2) throw UsageError("convert takes IN and OUT");
@@ -272,8 +261,9 @@ int cmd_convert(int argc, char** argv) {
   WriteOptions wo;
   if (a.options.count("ply-format")) wo.ply_format = a.options["ply-format"];
   wo.stl_binary = a.options.count("stl-ascii") == 0;
-  ConvertReport r = removing_on_failure(
-      out, [&] { return convert_file(in, out, read_options(a, "converting"), wo); });
+  // (outputs are written under a partial name and appear only when complete: a failure
+  // leaves what was at OUT before)
+  ConvertReport r = convert_file(in, out, read_options(a, "converting"), wo);
   std::printf("%s -> %s: %llu vertices, %llu faces in %.3f s (%d pass%s), peak memory %.1f MiB\n",
               in.c_str(), out.c_str(), static_cast<unsigned long long>(r.vertices),
               static_cast<unsigned long long>(r.faces), r.seconds, r.passes,
@@ -303,10 +293,8 @@ int cmd_synth(int argc, char** argv) {
   WriteOptions wo;
   if (a.options.count("ply-format")) wo.ply_format = a.options["ply-format"];
   wo.stl_binary = a.options.count("stl-ascii") == 0;
-  SynthStats s = removing_on_failure(out, [&] {
-    auto writer = make_writer(out, wo);
-    return synthesize_scan(*writer, o);
-  });
+  auto writer = make_writer(out, wo);
+  const SynthStats s = synthesize_scan(*writer, o);
   std::printf(
       "%s: %llu vertices (%llu referenced), %llu triangles, %llu holes, %s surface, seed %llu, "
       "%.3f s (%.1f M faces/s), peak memory %.1f MiB\n",
@@ -326,69 +314,6 @@ bool is_store_dir(const std::string& p) {
 ChunkedMesh open_any(const std::string& p, uint64_t budget) {
   if (is_store_dir(p)) return ChunkedMesh::open(p, budget);
   return ChunkedMesh::load(p);
-}
-
-/// Copy a store's committed generation to a new directory: chunk files are immutable, so they
-/// are hard-linked when the file system allows it (copied otherwise).
-void clone_store(const std::string& from, const std::string& to) {
-  if (fs::exists(to)) throw InvalidArgument(to + ": exists already; choose a new store name");
-  Store src = Store::open(from);
-  fs::create_directories(fs::path(to) / "chunks");
-  auto link_or_copy = [&](const std::string& rel) {
-    std::error_code ec;
-    fs::create_hard_link(fs::path(from) / rel, fs::path(to) / rel, ec);
-    if (ec) fs::copy_file(fs::path(from) / rel, fs::path(to) / rel);
-  };
-  for (auto& c : src.manifest().chunks) link_or_copy(c.file);
-  for (auto& s : src.manifest().selections) link_or_copy(s.file);
-  fs::copy_file(fs::path(from) / "manifest.json", fs::path(to) / "manifest.json");
-}
-
-/// Working memory of simplifying a mesh in memory, per face (the loaded mesh, the engine, the
-/// result; measured about 220 bytes at 1M-16M faces), with room to spare.
-constexpr uint64_t kInMemoryBytesPerFace = 320;
-/// The fewest bytes a face takes in a file whose header gives no count (an OBJ: "f a b c" and
-/// half a "v x y z" line), so that the face count is not underestimated.
-constexpr uint64_t kFileBytesPerFaceMin = 16;
-
-/// What the process takes besides the cache and the working sets (code, libraries, buffers).
-constexpr uint64_t kBaseBytes = uint64_t(16) << 20;
-
-/// Threads for simplifying a store whose largest chunk has `biggest` faces within `budget`
-/// bytes in all: half of it at most for the working sets of the chunks simplified at once.
-int simplify_threads(uint64_t biggest, uint64_t budget) {
-  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  if (biggest == 0) return hw;
-  return static_cast<int>(
-      std::clamp<uint64_t>(budget / 2 / (biggest * kChunkWorkBytesPerFace), 1, hw));
-}
-
-/// Simplify the store at `path` in place and commit it, within `budget` bytes in all: the
-/// chunk cache gets 60% of it, less where the threads' working sets need more than the rest
-/// (at least a quarter), and the threads are as many as the rest allows. (With 60% and both
-/// threads, a 4M-face file simplified through a store in chunks of 131k faces peaked at
-/// 145 MiB for 100 MiB and 220 MiB for 200 MiB; now 98-103 / 173 MiB. 80% was tried once mesh
-/// arrays had pages of their own: 64M faces to 10% under 1 GiB took 97 s instead of 120 s at
-/// 950 MiB, but 200M faces peaked at 1314 MiB: after pass 1 its chunks are small, their
-/// arrays come from malloc again, and 338 MiB of it was free there at the peak. Since the
-/// rematch reads each chunk once: 101 s and 938 MiB at 64M, 1127 MiB at 200M; 60% gives 128 s
-/// and 737 MiB, 871-925 MiB.)
-SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
-  uint64_t biggest = 0;
-  {
-    const ChunkedMesh probe = ChunkedMesh::open(path, budget / 10 * 6);
-    if (const Manifest* man = probe.manifest())
-      for (const ChunkInfo& c : man->chunks) biggest = std::max(biggest, c.faces);
-  }
-  const int threads = simplify_threads(biggest, budget);
-  const uint64_t work = uint64_t(threads) * biggest * kChunkWorkBytesPerFace + kBaseBytes;
-  const uint64_t cache =
-      std::clamp<uint64_t>(budget > work ? budget - work : 0, budget / 4, budget / 10 * 6);
-  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
-  ChunkedMesh m = ChunkedMesh::open(path, cache);
-  SimplifyResult r = simplify(m, nullptr, o);
-  m.commit();
-  return r;
 }
 
 int cmd_simplify(int argc, char** argv) {
@@ -428,63 +353,21 @@ int cmd_simplify(int argc, char** argv) {
     o.fit_iterations = static_cast<unsigned>(f);
   }
   o.progress = terminal_progress("simplifying");
-  SimplifyResult r;
-  if (is_store_dir(in)) {
-    clone_store(in, out);
-    try {
-      // The chunk cache gets at most 60% of the budget; the rest is the working memory of the
-      // chunks being simplified and the regrouping waves (see simplify_store).
-      const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
-      r = simplify_store(out, budget, o);
-    } catch (...) {
-      std::error_code ec;
-      fs::remove_all(out, ec);
-      throw;
-    }
-  } else {
-    if (is_store_dir(out) || fs::path(out).extension() == ".mps")
-      throw UsageError(
-          "simplify: IN and OUT must both be files or both stores (import or "
-          "export first)");
-    // In memory when the mesh and the engine's working set fit the budget; else out of core:
-    // imported into a temporary store, simplified and exported, each within the budget.
-    const uint64_t budget = memory_option(a) ? memory_option(a) : default_memory_budget();
-    const StreamHeader header = read_header(in);
-    const uint64_t faces =
-        header.face_count ? *header.face_count : fs::file_size(in) / kFileBytesPerFaceMin;
-    if (faces * kInMemoryBytesPerFace <= budget) {
-      LoadResult l = load_mesh(in);
-      r = simplify(l.mesh, nullptr, o);
-      removing_on_failure(out, [&] {
-        save_mesh(l.mesh, out);
-        return 0;
-      });
-    } else {
-      const fs::path dir =
-          a.options.count("tmp") ? fs::path(a.options["tmp"]) : fs::absolute(out).parent_path();
-      const std::string tmp =
-          (dir / (fs::path(out).filename().string() + ".tmp-" + std::to_string(getpid()) + ".mps"))
-              .string();
-      std::printf("%s: about %llu faces do not fit %.0f MiB in memory: out of core through %s\n",
-                  in.c_str(), (unsigned long long)faces, budget / 1048576.0, tmp.c_str());
-      try {
-        ImportOptions io;
-        io.memory_budget = budget;
-        io.progress = terminal_progress("importing");
-        import_mesh(in, tmp, io);
-        r = simplify_store(tmp, budget, o);
-        ExportOptions eo;
-        eo.memory_budget = budget;
-        eo.progress = terminal_progress("exporting");
-        removing_on_failure(out, [&] { return export_store(tmp, out, eo); });
-      } catch (...) {
-        std::error_code ec;
-        fs::remove_all(tmp, ec);
-        throw;
-      }
-      fs::remove_all(tmp);
-    }
-  }
+  SimplifyFileOptions so;
+  so.simplify = o;
+  so.memory_budget = memory_option(a);
+  if (a.options.count("tmp")) so.tmp_dir = a.options["tmp"];
+  so.import_progress = terminal_progress("importing");
+  so.export_progress = terminal_progress("exporting");
+  const SimplifyFileResult fr = simplify_file(in, out, so);
+  const SimplifyResult& r = fr.simplify;
+  if (fr.out_of_core)
+    std::printf(
+        "%s: about %llu faces did not fit %.0f MiB in memory: simplified out of core "
+        "through %s\n",
+        in.c_str(), (unsigned long long)fr.estimated_faces,
+        (so.memory_budget ? so.memory_budget : default_memory_budget()) / 1048576.0,
+        fr.via.c_str());
   std::printf(
       "%s -> %s: %llu -> %llu faces, %llu -> %llu vertices, %llu collapses, max collapse "
       "error %.6g, %.2f s, peak memory %.1f MiB\n",
