@@ -7,6 +7,7 @@ option(MESHPIPE_BENCH "Build the benchmarks (Google Benchmark)" ON)
 option(MESHPIPE_TESTS "Build the tests (GoogleTest)" ON)
 option(MESHPIPE_WERROR "Treat warnings as errors (on in CI)" OFF)
 option(MESHPIPE_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MESHPIPE_FUZZ "Build core, ooc and the libFuzzer harnesses of tests/fuzz (clang only)" OFF)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -29,6 +30,18 @@ if(MESHPIPE_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
 endif()
+if(MESHPIPE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "MESHPIPE_FUZZ needs clang (libFuzzer): -DCMAKE_CXX_COMPILER=clang++-14")
+  endif()
+  # Coverage for libFuzzer in every library; each harness links the fuzzer itself. A UBSan
+  # report aborts, so that the fuzzer keeps the input.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer)
+  # The readers read 64 bytes at a time (see kBufferSize in ooc/ply_io.cpp).
+  add_compile_definitions(MESHPIPE_FUZZ_BUFFERS)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(TBB REQUIRED)
@@ -41,6 +54,11 @@ include(GNUInstallDirs)
 # One library target per folder; sources are picked up by folder.
 add_subdirectory(core)
 add_subdirectory(ooc)
+if(MESHPIPE_FUZZ)
+  # The fuzz build is core, ooc and the harnesses: no Embree (ops), Python, benchmarks or tests.
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 add_subdirectory(ops)
 add_subdirectory(tools)
 if(MESHPIPE_PYTHON)

@@ -7,8 +7,9 @@ PYTHON     ?= /usr/bin/python3
 JOBS       ?= $(shell nproc)
 WERROR     ?= $(if $(CI),ON,OFF)
 CMAKE_ARGS ?=
+FUZZ_SECONDS ?= 60
 
-.PHONY: all setup configure build install demo test sanitize bench format clean
+.PHONY: all setup configure build install demo test sanitize fuzz fuzz-smoke bench format clean
 
 all: build
 
@@ -30,10 +31,11 @@ install: build
 demo: install
 	bash tools/demo.sh
 
-# Every test: C++ (ctest) and Python (pytest, against the installed module).
+# Every test: C++ (ctest), Python (pytest, against the installed module), the fuzz smoke run.
 test: install
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 	$(PYTHON) -m pytest -q tests/python
+	$(MAKE) fuzz-smoke
 
 # The same C++ tests under AddressSanitizer and UndefinedBehaviorSanitizer.
 sanitize: setup
@@ -43,6 +45,20 @@ sanitize: setup
 	cmake --build build-sanitize -j $(JOBS)
 	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --output-on-failure -j $(JOBS)
+
+# The parsers under libFuzzer (tests/fuzz), built with clang-14, ASan and UBSan in build-fuzz/:
+# each harness runs FUZZ_SECONDS on its corpus; a crash, sanitizer report, leak, hang or huge
+# allocation fails the target and leaves the input in build-fuzz/artifacts/.
+fuzz: setup
+	cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DCMAKE_CXX_COMPILER=clang++-14 -DMESHPIPE_FUZZ=ON -DMESHPIPE_PYTHON=OFF \
+	  -DMESHPIPE_BENCH=OFF -DMESHPIPE_TESTS=OFF
+	cmake --build build-fuzz -j $(JOBS)
+	bash tests/fuzz/run.sh build-fuzz $(FUZZ_SECONDS)
+
+# The same, 20 seconds per harness (a step of `make test`).
+fuzz-smoke:
+	$(MAKE) fuzz FUZZ_SECONDS=20
 
 bench: build
 	bash bench/run.sh $(BUILD)

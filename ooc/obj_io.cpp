@@ -22,7 +22,13 @@
 namespace meshpipe {
 namespace {
 
+// Bytes read or written at a time. The fuzz build reads little at a time, so that inputs of a
+// few kilobytes cross buffer boundaries and a read of one costs no 4 MiB of fresh pages.
+#ifdef MESHPIPE_FUZZ_BUFFERS
+constexpr size_t kChunk = 64;
+#else
 constexpr size_t kChunk = size_t(4) << 20;
+#endif
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 const double kNaN3[3] = {kNaN, kNaN, kNaN};
 

@@ -24,7 +24,13 @@ namespace meshpipe {
 
 namespace {
 
+// Bytes read at a time. The fuzz build reads little at a time, so that inputs of a few
+// kilobytes cross buffer boundaries and a read of one costs no 4 MiB of fresh pages.
+#ifdef MESHPIPE_FUZZ_BUFFERS
+constexpr size_t kBufferSize = 64;
+#else
 constexpr size_t kBufferSize = size_t(4) << 20;
+#endif
 
 // ---------------------------------------------------------------------------- bytes
 

@@ -23,8 +23,16 @@ namespace {
 
 constexpr size_t kHeaderSize = 80;
 constexpr size_t kRecordSize = 50;
+// Binary triangles and ascii bytes read at a time. The fuzz build reads little at a time, so
+// that inputs of a few kilobytes cross buffer boundaries and a read of one costs no 3-4 MiB of
+// fresh pages.
+#ifdef MESHPIPE_FUZZ_BUFFERS
+constexpr size_t kChunkRecords = 16;
+constexpr size_t kChunk = 64;
+#else
 constexpr size_t kChunkRecords = size_t(1) << 16;
 constexpr size_t kChunk = size_t(4) << 20;
+#endif
 
 std::string os_error(const std::string& what, const std::string& path) {
   return what + " " + path + ": " + std::strerror(errno);
