@@ -222,12 +222,36 @@ FileMetadata read_metadata(const Node& n) {
   return m;
 }
 
+/// A SAX handler that only keeps where parsing failed.
+struct ErrorPlace : nlohmann::json_sax<json> {
+  size_t byte = 0;
+  bool null() override { return true; }
+  bool boolean(bool) override { return true; }
+  bool number_integer(number_integer_t) override { return true; }
+  bool number_unsigned(number_unsigned_t) override { return true; }
+  bool number_float(number_float_t, const string_t&) override { return true; }
+  bool string(string_t&) override { return true; }
+  bool binary(binary_t&) override { return true; }
+  bool start_object(size_t) override { return true; }
+  bool key(string_t&) override { return true; }
+  bool end_object() override { return true; }
+  bool start_array(size_t) override { return true; }
+  bool end_array() override { return true; }
+  bool parse_error(size_t position, const std::string&, const json::exception&) override {
+    byte = position;
+    return false;
+  }
+};
+
 json parse(const std::string& text, const std::string& where) {
   try {
     return json::parse(text);
-  } catch (const json::parse_error& e) {
-    throw FormatError(where, "byte " + std::to_string(e.byte),
-                      std::string("not valid JSON: ") + e.what());
+  } catch (const json::exception& e) {
+    // A syntax error (parse_error) carries its byte offset, a number too large for a double
+    // (out_of_range 406) does not: the SAX parser reports both with their offset.
+    ErrorPlace place;
+    json::sax_parse(text, &place);
+    throw FormatError(where, byte_at(place.byte), std::string("not valid JSON: ") + e.what());
   }
 }
 

@@ -753,6 +753,26 @@ TEST(Manifest, NewerVersionMissingKeysAndBadJson) {
   EXPECT_THROW(manifest_from_json("[]", "m.json"), FormatError);
 }
 
+TEST(Manifest, NumberBeyondTheDoubleRangeIsBadJson) {
+  // nlohmann reports it as out_of_range, not parse_error: it is a FormatError with its byte
+  // offset like any malformed JSON, for the manifest and for a chunk's metadata section.
+  const std::string text = "{\"format_version\": 1e400}";
+  for (int metadata = 0; metadata < 2; ++metadata) {
+    try {
+      if (metadata)
+        file_metadata_from_json(text, "c.bin");
+      else
+        manifest_from_json(text, "m.json");
+      ADD_FAILURE() << "no FormatError";
+    } catch (const FormatError& e) {
+      EXPECT_EQ(e.file(), metadata ? "c.bin" : "m.json");
+      EXPECT_EQ(e.where(), "byte 24");
+      EXPECT_NE(std::string(e.what()).find("not valid JSON"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("1e400"), std::string::npos) << e.what();
+    }
+  }
+}
+
 // ------------------------------------------------------------------ store
 
 TEST(Store, CreateWriteCommitOpenRead) {
