@@ -382,6 +382,7 @@ void ChunkFileReader::read_into(const SectionInfo& s, void* out_ptr) const {
   } else if (n) {
     std::memcpy(dst, src, n);
   }
+  if (n == 0) return;  // (nothing to unfilter, and the buffers may be null)
   if (s.filter & kFilterShuffle) unshuffle(tmp.data(), out, n, scalar);
   if (s.filter & kFilterDelta) delta(out, n, scalar, false);
 }

@@ -525,6 +525,37 @@ TEST(ChunkCorruption, TruncatedFileIsNamed) {
   expect_corrupt(b, 0, "footer", "appended byte");
 }
 
+/// Recompute the directory and footer checksums of a chunk file image whose directory was
+/// edited (layout in ooc/chunk_file.h).
+void rechecksum_directory(std::vector<uint8_t>& b) {
+  uint8_t* f = b.data() + b.size() - kChunkFooterBytes;
+  uint64_t dir_offset, dir_size;
+  std::memcpy(&dir_offset, f, 8);
+  std::memcpy(&dir_size, f + 8, 8);
+  const uint64_t dir_sum = xxhash64(b.data() + dir_offset, dir_size);
+  std::memcpy(f + 16, &dir_sum, 8);
+  const uint64_t footer_sum = xxhash64(f, 24);
+  std::memcpy(f + 24, &footer_sum, 8);
+}
+
+TEST(ChunkFile, EmptySectionWithFiltersReadsEmpty) {
+  // The writer stores empty sections unfiltered; a directory that gives one filters anyway
+  // is read without unfiltering zero bytes through null buffers (UBSan: pointer arithmetic on
+  // null).
+  ChunkFileWriter w(7);
+  w.add("e", SectionType::U32, 1, nullptr, 0);
+  std::vector<uint8_t> file = w.finish();
+  uint64_t dir_offset;
+  std::memcpy(&dir_offset, file.data() + file.size() - kChunkFooterBytes, 8);
+  file[dir_offset + 4 + 2 + 1 + 2] =
+      kFilterDelta | kFilterShuffle;  // u32 count, u16 + "e", type, comps
+  rechecksum_directory(file);
+  ChunkFileReader r(file, "e.bin", 7);
+  ASSERT_EQ(r.find("e")->filter, kFilterDelta | kFilterShuffle);
+  EXPECT_TRUE(r.read(*r.find("e")).empty());
+  EXPECT_TRUE(r.read_array<uint32_t>("e", SectionType::U32, 1, 0).empty());
+}
+
 // ------------------------------------------------------------------ manifest
 
 Manifest full_manifest() {
