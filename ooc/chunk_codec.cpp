@@ -280,6 +280,18 @@ Chunk decode_chunk(const ChunkFileReader& r) {
   const uint64_t nb = s.border_halfedge.size();
   s.twin_chunk = r.read_array<uint32_t>("seams.twin_chunk", SectionType::U32, 1, nb);
   s.twin_halfedge = r.read_array<uint32_t>("seams.twin_halfedge", SectionType::U32, 1, nb);
+  // Local indices out of the mesh would be used as array indices (sortedness and the links to
+  // other chunks are verify_store's to check).
+  for (uint64_t i = 0; i < ns; ++i)
+    if (s.vertex_local[i] >= nv)
+      r.fail("seams.vertex_local", "seam vertex " + std::to_string(i) + " is local vertex " +
+                                       std::to_string(s.vertex_local[i]) + " of " +
+                                       std::to_string(nv));
+  for (uint64_t i = 0; i < nb; ++i)
+    if (s.border_halfedge[i] >= nh)
+      r.fail("seams.border_halfedge",
+             "border halfedge " + std::to_string(i) + " is local halfedge " +
+                 std::to_string(s.border_halfedge[i]) + " of " + std::to_string(nh));
 
   for (const SectionInfo& sec : r.sections()) {
     const size_t colon = sec.name.find(':');

@@ -556,6 +556,21 @@ TEST(ChunkFile, EmptySectionWithFiltersReadsEmpty) {
   EXPECT_TRUE(r.read_array<uint32_t>("e", SectionType::U32, 1, 0).empty());
 }
 
+TEST(ChunkCodec, SeamIndicesOutOfTheMeshAreCorrupt) {
+  // Checksums hold, the seam tables name local elements the chunk does not have: decoding
+  // refuses them (they would index the chunk's arrays) naming the section.
+  {
+    TwoChunks t;
+    t.c0.seams.vertex_local[1] = 3;  // the chunk has vertices 0..2
+    expect_corrupt(encode_chunk(t.c0), 0, "seams.vertex_local", "seam vertex out of range");
+  }
+  {
+    TwoChunks t;
+    t.c1.seams.border_halfedge[0] = 6;  // the chunk has halfedges 0..5
+    expect_corrupt(encode_chunk(t.c1), 1, "seams.border_halfedge", "border halfedge out of range");
+  }
+}
+
 // ------------------------------------------------------------------ manifest
 
 Manifest full_manifest() {
