@@ -510,13 +510,16 @@ std::vector<AttributeSpec> group_attributes(const PlyElement& el, std::vector<Ro
 
 class PlyReader {
  public:
-  PlyReader(const std::string& path, MeshSink& sink, const ReadOptions& options)
-      : path_(path), sink_(sink), options_(options), in_(path) {
+  /// @param check_size  false for the probe of find_the_error()
+  PlyReader(const std::string& path, MeshSink& sink, const ReadOptions& options,
+            bool check_size = true)
+      : path_(path), sink_(sink), options_(options), in_(path), check_size_(check_size) {
     batch_ = std::max<size_t>(1, options.batch_size);
   }
 
   ReadStats run() {
     parse_header();
+    if (check_size_ && !fits_in_file()) find_the_error();
     setup();
     sink_.begin(header_);
     if (format_ == PlyFormat::Ascii) {
@@ -644,6 +647,49 @@ class PlyReader {
     }
     if (!have_format) fail_line(line_, "the header has no format line");
     ascii_ = format_ == PlyFormat::Ascii;
+  }
+
+  /// False if the elements the header declares need more bytes than the file has after the
+  /// header (binary: the record sizes, lists counted empty; ascii: a line of one character per
+  /// property, each followed by a separator). Reading is bound to fail then; meanwhile a sink
+  /// given the declared counts would reserve memory for them, and a file of 100 bytes may
+  /// declare 10^12 vertices.
+  bool fits_in_file() const {
+    if (in_.size() == 0) return true;  // size unknown: nothing to compare with
+    const uint64_t have = in_.size() - std::min(in_.size(), in_.offset());
+    uint64_t need = 0;
+    for (const PlyElement& el : elements_) {
+      uint64_t record = 0;
+      if (format_ == PlyFormat::Ascii) {
+        record = 2 * std::max<uint64_t>(1, el.props.size());
+      } else {
+        for (const PlyProperty& p : el.props) record += scalar_size(p.list ? p.count_type : p.type);
+      }
+      uint64_t bytes = 0;
+      if (__builtin_mul_overflow(el.count, record, &bytes) ||
+          __builtin_add_overflow(need, bytes, &need))
+        return false;
+    }
+    if (format_ == PlyFormat::Ascii && need > 0) --need;  // (the last line needs no '\n')
+    return need <= have;
+  }
+
+  /// Read the file into a sink that keeps nothing, to throw the error a read of data shorter
+  /// than the header declares is bound to meet (truncation, or whatever comes first) as a full
+  /// read throws it, without a sink having seen the declared counts. Returns if the probe
+  /// reads the file to its end after all (it grew).
+  void find_the_error() const {
+    struct Discard : MeshSink {
+      void begin(const StreamHeader&) override {}
+      void vertices(const VertexBatch&) override {}
+      void faces(const FaceBatch&) override {}
+      void end(const ReadStats&) override {}
+    } discard;
+    ReadOptions quiet = options_;
+    quiet.progress = nullptr;
+    quiet.batch_size = 1024;  // (its batch arrays are sized for min(batch, declared count))
+    PlyReader probe(path_, discard, quiet, false);
+    probe.run();
   }
 
   ScalarType type_or_fail(std::string_view name) const {
@@ -1279,6 +1325,7 @@ class PlyReader {
   MeshSink& sink_;
   const ReadOptions& options_;
   InputFile in_;
+  bool check_size_ = true;
   size_t batch_ = 1;
 
   PlyFormat format_ = PlyFormat::Ascii;

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/mesh_builder.h"
 #include "ooc/ply_io.h"
 #include "ooc/stream_test_util.h"
 
@@ -845,6 +846,40 @@ TEST(PlyErrors, TruncatedAsciiDataNamesTheLine) {
   EXPECT_TRUE(contains(format_error(file.path()), ":line 24:"));
   file.write(std::string(kTinyHeader) + "0 0 0 0 0 1 256 0 0 0.5\n");  // does not fit uchar
   EXPECT_TRUE(contains(format_error(file.path()), ":line 24:"));
+}
+
+TEST(PlyErrors, CountsBeyondTheFileSizeFailBeforeTheSinkSeesThem) {
+  // A small file may declare 10^11 vertices or 10^12 faces. The read fails where the data end,
+  // as for any truncated file, and the sink (MeshBuilder reserves the declared counts) never
+  // gets a header.
+  TempFile ascii("huge_ascii.ply"), bin("huge_bin.ply");
+  ascii.write(
+      "ply\nformat ascii 1.0\nelement vertex 100000000000\nproperty float x\n"
+      "property float y\nproperty float z\nend_header\n0 0 0\n");
+  size_t h = 0;
+  std::string data = binary_triangle_file(false, 3, {{0, 1, 2}}, &h);
+  const std::string declared = "element face 1\n";
+  data.replace(data.find(declared), declared.size(), "element face 1000000000000\n");
+  h += 12;  // the longer count
+  bin.write(data);
+  for (const TempFile* f : {&ascii, &bin}) {
+    HalfedgeMesh mesh;
+    MeshBuilder builder(mesh);
+    try {
+      read_ply(f->path(), builder);
+      ADD_FAILURE() << "no FormatError reading " << f->path();
+    } catch (const FormatError& e) {
+      const std::string msg = e.what();
+      if (f == &ascii) {
+        EXPECT_TRUE(contains(msg, f->path() + ":line 9:")) << msg;
+        EXPECT_TRUE(contains(msg, "vertex 1 of 100000000000 is missing")) << msg;
+      } else {
+        EXPECT_TRUE(contains(msg, f->path() + ":byte " + std::to_string(h + 36 + 13) + ":")) << msg;
+        EXPECT_TRUE(contains(msg, "face 1 of 1000000000000")) << msg;
+      }
+    }
+    EXPECT_EQ(mesh.n_vertices(), 0u);
+  }
 }
 
 TEST(PlyErrors, NegativeListCount) {
