@@ -390,6 +390,9 @@ void ChunkedMesh::commit() {
   if (!impl_->store) throw InvalidArgument("commit: this mesh is not backed by a store");
   impl_->cache->flush();
   impl_->store->commit();
+  // The generation before is no longer needed here (every chunk's current file is referenced);
+  // its files stay while another Store has the store open.
+  impl_->store->collect_garbage();
 }
 
 void ChunkedMesh::keep_lod_level(double error, std::vector<uint32_t> parent_of_previous,

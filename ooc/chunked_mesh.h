@@ -90,7 +90,9 @@ class ChunkedMesh {
   /// Same, with write access (chunks are marked dirty).
   void for_each_chunk_mut(const std::function<void(Chunk&)>& fn, const ProgressFn& progress = {});
 
-  /// Write dirty chunks back and publish a new generation (stores only).
+  /// Write dirty chunks back and publish a new generation (stores only), then remove the files
+  /// no generation needs any more (unless another process or ChunkedMesh has the store open:
+  /// see Store). @throws IoError if another process writes the store (one writer at a time)
   void commit();
 
   // ---------------------------------------------------------------- levels of detail (stores)

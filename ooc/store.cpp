@@ -3,6 +3,7 @@
 
 #include <dirent.h>
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -145,14 +146,81 @@ std::string strip_slashes(std::string p) {
 
 std::atomic<uint64_t> g_tmp_counter{0};
 
+/// A temporary name for the manifest, unique to this process and call.
+std::string manifest_tmp(const std::string& store) {
+  return store + "/manifest.json." + std::to_string(::getpid()) + "." +
+         std::to_string(g_tmp_counter.fetch_add(1)) + ".tmp";
+}
+
 }  // namespace
 
+// Two lock files (flock, advisory) make processes sharing a store safe:
+//  - `writer.lock`: held exclusively by the one Store that writes, from its first write until
+//    its commit (or its end): a second writer gets an error instead of both committing
+//    generations built on the same one, the second silently replacing the first's; and a
+//    writer whose generation is not the one on disk any more is refused at its first write.
+//  - `readers.lock`: held shared by every open Store; garbage collection removes files of
+//    older generations only when it alone holds it, so a reader never loses the files of the
+//    generation it opened.
 struct Store::Impl {
   std::string path;
   Manifest committed;  ///< what manifest.json holds
   Manifest staged;     ///< what the next commit publishes
   mutable std::mutex mu;
+  int reader_fd = -1;  ///< readers.lock, shared (-1: a store we may not create files in)
+  int writer_fd = -1;  ///< writer.lock, exclusive once this Store wrote
+  ~Impl() {
+    if (writer_fd >= 0) ::close(writer_fd);
+    if (reader_fd >= 0) ::close(reader_fd);
+  }
+  /// Takes the writer lock (once); throws if another Store holds it or the store on disk has
+  /// moved past the generation this one was opened at. Call with `mu` held.
+  void become_writer();
+  void release_writer() {
+    if (writer_fd < 0) return;
+    ::flock(writer_fd, LOCK_UN);
+    ::close(writer_fd);
+    writer_fd = -1;
+  }
+  void take_reader_lock() {
+    reader_fd = ::open((path + "/readers.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+    if (reader_fd >= 0) ::flock(reader_fd, LOCK_SH);
+  }
 };
+
+void Store::Impl::become_writer() {
+  if (writer_fd >= 0) return;
+  const std::string lock = path + "/writer.lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw IoError(os_error("cannot write the store: cannot create", lock));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    char buf[32] = {0};
+    const ssize_t n = ::pread(fd, buf, sizeof buf - 1, 0);
+    ::close(fd);
+    const long pid = n > 0 ? std::strtol(buf, nullptr, 10) : 0;
+    throw IoError("cannot write the store '" + path + "': it is being written by " +
+                  (pid == ::getpid() ? std::string("another ChunkedMesh of this process")
+                                     : "process " + std::to_string(pid)) +
+                  " (one writer at a time; readers are welcome)");
+  }
+  // Another writer may have committed between our open and now: our staged generation would
+  // replace theirs.
+  const Manifest on_disk = read_manifest(path);
+  if (on_disk.generation != committed.generation) {
+    ::flock(fd, LOCK_UN);
+    ::close(fd);
+    throw IoError("cannot write the store '" + path +
+                  "': it was changed by another process "
+                  "since it was opened (generation " +
+                  std::to_string(on_disk.generation) + " on disk, " +
+                  std::to_string(committed.generation) + " here): open it again");
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) == 0 && ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+    // the pid is only for the message another writer gets
+  }
+  writer_fd = fd;
+}
 
 Store::Store(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 Store::Store(Store&&) noexcept = default;
@@ -174,7 +242,9 @@ Store Store::create(const std::string& path_in) {
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   const std::string text = manifest_to_json(impl->committed);
-  write_file_atomic(path + "/manifest.json", path + "/manifest.json.tmp", text.data(), text.size());
+  write_file_atomic(path + "/manifest.json", manifest_tmp(path), text.data(), text.size());
+  impl->take_reader_lock();
+  impl->become_writer();
   fsync_dir(path + "/chunks");
   const size_t slash = path.find_last_of('/');
   fsync_dir(slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash)));
@@ -185,6 +255,7 @@ Store Store::create(const std::string& path_in) {
 Store Store::open(const std::string& path_in) {
   auto impl = std::make_unique<Impl>();
   impl->path = strip_slashes(path_in);
+  impl->take_reader_lock();  // before reading: a collection then keeps what we read
   impl->committed = read_manifest(impl->path);
   impl->staged = impl->committed;
   return Store(std::move(impl));
@@ -252,6 +323,7 @@ std::vector<ChunkInfo> Store::keep_level_files(uint32_t level) {
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
     chunks = impl_->staged.chunks;
+    impl_->become_writer();
     generation = impl_->committed.generation + 1;
   }
   bool linked = false;
@@ -280,6 +352,7 @@ ChunkInfo Store::write_chunk(const Chunk& chunk) {
   uint64_t generation;
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
+    impl_->become_writer();
     generation = impl_->committed.generation + 1;
   }
   ChunkInfo info = chunk_info(chunk);
@@ -310,6 +383,7 @@ SavedSelection Store::write_selection(const std::string& name, ElementKind kind,
   uint64_t generation;
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
+    impl_->become_writer();
     generation = impl_->committed.generation + 1;
   }
   // A file name from the selection name: safe characters kept, a hash for uniqueness.
@@ -380,20 +454,30 @@ bool Store::remove_selection(const std::string& name) {
 
 void Store::commit() {
   std::lock_guard<std::mutex> lock(impl_->mu);
+  impl_->become_writer();
   Manifest next = impl_->staged;
   next.format_version = kStoreFormatVersion;
   next.generation = impl_->committed.generation + 1;
   const std::string text = manifest_to_json(next);
-  write_file_atomic(impl_->path + "/manifest.json", impl_->path + "/manifest.json.tmp", text.data(),
+  write_file_atomic(impl_->path + "/manifest.json", manifest_tmp(impl_->path), text.data(),
                     text.size());
   impl_->committed = next;
   impl_->staged = std::move(next);
+  impl_->release_writer();  // nothing is pending: the next write takes the lock again
 }
 
 size_t Store::collect_garbage() {
   std::set<std::string> live;
+  bool alone = false;  // no other Store has the store open: older generations may go
+  bool was_writing = false;
   {
     std::lock_guard<std::mutex> lock(impl_->mu);
+    was_writing = impl_->writer_fd >= 0;
+    impl_->become_writer();
+    if (impl_->reader_fd >= 0) {
+      alone = ::flock(impl_->reader_fd, LOCK_EX | LOCK_NB) == 0;
+      ::flock(impl_->reader_fd, LOCK_SH);  // (a failed conversion may have dropped it)
+    }
     for (auto* m : {&impl_->committed, &impl_->staged})
       for (auto& c : m->chunks)
         if (!c.file.empty()) live.insert(c.file);
@@ -407,12 +491,19 @@ size_t Store::collect_garbage() {
   const std::string dir = impl_->path + "/chunks";
   for (const std::string& name : list_dir(dir)) {
     const std::string rel = "chunks/" + name;
-    if (live.count(rel) && !ends_with(name, ".tmp")) continue;
+    const bool tmp = ends_with(name, ".tmp");  // of a writer that died: we hold the lock
+    if (!tmp && (live.count(rel) || !alone)) continue;
     if (::unlink((dir + "/" + name).c_str()) == 0) ++removed;
   }
-  const std::string mtmp = impl_->path + "/manifest.json.tmp";
-  if (exists(mtmp) && ::unlink(mtmp.c_str()) == 0) ++removed;
+  for (const std::string& name : list_dir(impl_->path))
+    if (name.compare(0, 14, "manifest.json.") == 0 && ends_with(name, ".tmp") &&
+        ::unlink((impl_->path + "/" + name).c_str()) == 0)
+      ++removed;
   if (removed) fsync_dir(dir);
+  if (!was_writing) {
+    std::lock_guard<std::mutex> lock(impl_->mu);
+    impl_->release_writer();
+  }
   return removed;
 }
 

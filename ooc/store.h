@@ -1,10 +1,19 @@
 // The on-disk store (`name.mps/`): manifest.json + chunks/*.bin, copy-on-write generations.
 //
 // Chunk files are immutable: a changed chunk is written to a new file named for the next
-// generation. commit() makes the staged manifest the current one atomically (write
-// manifest.json.tmp, fsync, rename over manifest.json, fsync the directory): a crash at any
+// generation. commit() makes the staged manifest the current one atomically (write a
+// temporary manifest, fsync, rename over manifest.json, fsync the directory): a crash at any
 // moment leaves the last committed generation readable. collect_garbage() removes files that
 // the current manifest does not reference.
+//
+// Processes share a store through two advisory locks (flock on writer.lock and readers.lock
+// in the store directory): any number of Stores may read it, one may write it. The writer
+// lock is taken by the first write (write_chunk, write_selection, keep_level_files, commit,
+// collect_garbage) and held until commit() (or until the Store is destroyed); a second writer
+// meanwhile gets an IoError naming the process that writes, and so does a writer whose store
+// on disk has moved past the generation it has (another writer committed since). Readers keep
+// reading the generation they opened while a writer commits: files of older generations are
+// collected only when no other Store has the store open.
 #pragma once
 
 #include <memory>
@@ -44,8 +53,9 @@ class Store {
   /// @param path  a directory that does not exist yet, or an empty one
   /// @throws IoError if `path` exists and is not an empty directory, or cannot be created
   static Store create(const std::string& path);
-  /// Open an existing store: reads and checks manifest.json. Leftover temporaries of a
-  /// crashed writer (*.tmp) are ignored (collect_garbage() removes them).
+  /// Open an existing store for reading (and writing, see the locks above): reads and checks
+  /// manifest.json. Leftover temporaries of a crashed writer (*.tmp) are ignored
+  /// (collect_garbage() removes them).
   /// @throws IoError (missing), FormatError (bad or newer manifest)
   static Store open(const std::string& path);
 
@@ -102,15 +112,17 @@ class Store {
   /// @throws InvalidArgument if there is no such level or chunk; CorruptError as read_chunk()
   Chunk read_level_chunk(uint32_t level, uint32_t index) const;
 
-  /// Publish the staged manifest as generation + 1, atomically and durably (manifest.json.tmp,
-  /// fsync, rename over manifest.json, fsync the directory). Call it when no write_chunk() is
-  /// running. @throws IoError (the committed generation is then unchanged)
+  /// Publish the staged manifest as generation + 1, atomically and durably (a temporary
+  /// manifest.json.<pid>.<n>.tmp, fsync, rename over manifest.json, fsync the directory). Call
+  /// it when no write_chunk() is running. @throws IoError (the committed generation is then
+  /// unchanged), also when another Store writes the store
   void commit();
   /// Remove chunk files and temporaries not referenced by the committed manifest (its chunks,
   /// selections and levels of detail). Files the staged manifest references (written but not
-  /// committed yet) are kept. Call it when no
-  /// write_chunk() is running: in-flight temporaries would be removed.
-  /// @return number of files removed
+  /// committed yet) are kept, and so are all files while another Store (of any process) has
+  /// the store open: it may be reading an older generation (temporaries of dead writers go
+  /// anyway). Call it when no write_chunk() is running: in-flight temporaries would be
+  /// removed. @return number of files removed
   size_t collect_garbage();
 
  private:

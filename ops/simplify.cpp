@@ -367,6 +367,21 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
     for (size_t i = 0; i < ids.size(); ++i)
       ids[i] = old_of_new[i] != ~0u ? ch.global_ids[old_of_new[i]]
                                     : local_global_id(ch.id, static_cast<uint32_t>(i));
+    // The seam vertices are locked, so they survive, renumbered; the border halfedges get new
+    // indices that only the rematch after the pass knows. Until then the table lists the seam
+    // vertices alone, so that the chunk stays consistent if it is written back meanwhile.
+    std::vector<uint32_t> new_of_old(ch.mesh.vertices_size(), Handle::kInvalidIndex);
+    for (uint32_t i = 0; i < old_of_new.size(); ++i)
+      if (old_of_new[i] != ~0u) new_of_old[old_of_new[i]] = i;
+    for (uint32_t& l : ch.seams.vertex_local) {
+      l = new_of_old[l];
+      if (l == Handle::kInvalidIndex)
+        throw InvalidArgument("simplify: chunk " + std::to_string(ch.id) +
+                              " lost a seam vertex (it must stay locked)");
+    }
+    ch.seams.border_halfedge.clear();
+    ch.seams.twin_chunk.clear();
+    ch.seams.twin_halfedge.clear();
     ch.mesh = std::move(m);
     ch.global_ids = std::move(ids);
   }

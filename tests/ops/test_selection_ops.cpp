@@ -382,10 +382,13 @@ TEST(SelectionOps, SavedSelectionsAreVerifiedAndSurviveGarbageCollection) {
   }
   std::string store = import_store(ply, "grid.mps", 100);
   {
-    ChunkedMesh st = ChunkedMesh::open(store, 1 << 20);
-    Selection b = select_boundary(st, ElementKind::Vertex);
-    st.save_selection("rim", b);
-    st.commit();
+    Selection b(ElementKind::Vertex, std::vector<uint64_t>{});
+    {
+      ChunkedMesh st = ChunkedMesh::open(store, 1 << 20);
+      b = select_boundary(st, ElementKind::Vertex);
+      st.save_selection("rim", b);
+      st.commit();
+    }  // (its writer lock goes with it: the collection below writes)
     Store s = Store::open(store);
     s.collect_garbage();  // the saved selection's file is referenced: it stays
     ASSERT_EQ(s.manifest().selections.size(), 1u);
