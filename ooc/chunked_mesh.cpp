@@ -41,6 +41,22 @@ ChunkedMesh ChunkedMesh::open(const std::string& store_path, uint64_t budget) {
   impl->store = std::make_unique<Store>(Store::open(store_path));
   impl->cache = std::make_unique<ChunkCache>(*impl->store, budget);
   const Manifest& m = impl->store->manifest();
+  // The counts answer n_vertices() and the others without reading a chunk: they must not
+  // contradict the chunk entries (verify_store() checks the entries against the chunks).
+  uint64_t v = 0, f = 0, e = 0, b = 0;
+  for (const ChunkInfo& c : m.chunks)
+    v += c.owned_vertices, f += c.faces, e += c.owned_edges, b += c.boundary_edges;
+  auto total = [&](const char* what, uint64_t said, uint64_t sum) {
+    if (said != sum)
+      throw FormatError(store_path + "/manifest.json", "",
+                        std::string("'") + what + "' is " + std::to_string(said) +
+                            " but the chunks listed have " + std::to_string(sum) +
+                            " (the manifest was changed by hand, or is damaged)");
+  };
+  total("vertices", m.vertices, v);
+  total("faces", m.faces, f);
+  total("edges", m.edges, e);
+  total("boundary_edges", m.boundary_edges, b);
   impl->n_vertices = m.vertices;
   impl->n_faces = m.faces;
   impl->n_edges = m.edges;

@@ -458,6 +458,14 @@ void Store::commit() {
   Manifest next = impl_->staged;
   next.format_version = kStoreFormatVersion;
   next.generation = impl_->committed.generation + 1;
+  // The store's counts are the sums of its chunks' (what the entries say of them).
+  next.vertices = next.faces = next.edges = next.boundary_edges = 0;
+  for (const ChunkInfo& c : next.chunks) {
+    next.vertices += c.owned_vertices;
+    next.faces += c.faces;
+    next.edges += c.owned_edges;
+    next.boundary_edges += c.boundary_edges;
+  }
   const std::string text = manifest_to_json(next);
   write_file_atomic(impl_->path + "/manifest.json", manifest_tmp(impl_->path), text.data(),
                     text.size());

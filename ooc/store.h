@@ -112,7 +112,8 @@ class Store {
   /// @throws InvalidArgument if there is no such level or chunk; CorruptError as read_chunk()
   Chunk read_level_chunk(uint32_t level, uint32_t index) const;
 
-  /// Publish the staged manifest as generation + 1, atomically and durably (a temporary
+  /// Publish the staged manifest as generation + 1, with its vertex, face, edge and boundary
+  /// edge counts set to the sums of its chunk entries, atomically and durably (a temporary
   /// manifest.json.<pid>.<n>.tmp, fsync, rename over manifest.json, fsync the directory). Call
   /// it when no write_chunk() is running. @throws IoError (the committed generation is then
   /// unchanged), also when another Store writes the store

@@ -372,6 +372,22 @@ VerifyReport verify_store(const std::string& path, const ProgressFn& progress) {
     cross_check(static_cast<uint32_t>(i), summaries, rep);
     rep.end_chunk(static_cast<uint32_t>(i));
   }
+  // The store's counts must be the sums of its chunks' (n_vertices() and the others answer
+  // from them without reading a chunk).
+  if (report.chunks_checked == n) {
+    uint64_t v = 0, f = 0, e = 0, b = 0;
+    for (const ChunkInfo& c : m.chunks)
+      v += c.owned_vertices, f += c.faces, e += c.owned_edges, b += c.boundary_edges;
+    auto total = [&](const char* what, uint64_t said, uint64_t sum) {
+      if (said != sum)
+        report.problems.push_back(std::string("manifest: ") + what + " is " + str(said) +
+                                  ", its chunks have " + str(sum));
+    };
+    total("vertices", m.vertices, v);
+    total("faces", m.faces, f);
+    total("edges", m.edges, e);
+    total("boundary_edges", m.boundary_edges, b);
+  }
   // Saved selections: checksum, and a layout that fits the chunks (the bitset has one entry
   // per chunk, sized like the chunk's elements of its kind).
   for (const SavedSelection& sel : m.selections) {

@@ -9,6 +9,8 @@
 #include <unistd.h>
 
 #include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "ooc/chunked_mesh.h"
@@ -262,4 +264,35 @@ TEST(StoreSafety, AFullDiskFailsTheImportAndLeavesNothing) {
       }
   }
   fs::remove(ply);
+}
+
+TEST(StoreSafety, AManifestCountEditedByHandIsCaught) {
+  const std::string store = grid_store("edited", 30, 600);
+  const std::string path = store + "/manifest.json";
+  std::string text;
+  {
+    std::ifstream in(path);
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  nlohmann::json j = nlohmann::json::parse(text);
+  const uint64_t real = j["vertices"].get<uint64_t>();
+  ASSERT_NE(real, 99u);
+  j["vertices"] = 99;
+  {
+    std::ofstream out(path);
+    out << j.dump(1);
+  }
+  const VerifyReport r = verify_store(store);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.problems.front().find("vertices is 99, its chunks have " + std::to_string(real)),
+            std::string::npos)
+      << r.problems.front();
+  try {
+    ChunkedMesh::open(store);
+    ADD_FAILURE() << "a store whose counts contradict its chunks opened";
+  } catch (const FormatError& e) {
+    EXPECT_EQ(e.file(), path);
+    EXPECT_NE(std::string(e.what()).find("'vertices' is 99"), std::string::npos) << e.what();
+  }
+  fs::remove_all(store);
 }
