@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cstring>
 #include <memory>
 #include <string>
 #include <typeinfo>
@@ -63,6 +64,10 @@ class BasePropertyArray {
   virtual void swap(size_t i0, size_t i1) = 0;
   /// Copy element `from` of `src` (same type) into element `to` of this array.
   virtual void copy_from(const BasePropertyArray& src, size_t from, size_t to) = 0;
+  /// True if elements `i` and `j` hold the same bytes.
+  virtual bool same_value(size_t i, size_t j) const = 0;
+  /// Exchange the values (all of them, and the sizes) with `other`, an array of the same type.
+  virtual void swap_values(BasePropertyArray& other) = 0;
   virtual std::shared_ptr<BasePropertyArray> clone() const = 0;
   virtual std::shared_ptr<BasePropertyArray> empty_clone() const = 0;
   virtual size_t size() const = 0;
@@ -106,6 +111,12 @@ class PropertyArray : public BasePropertyArray {
   void swap(size_t i0, size_t i1) override { std::swap(data_[i0], data_[i1]); }
   void copy_from(const BasePropertyArray& src, size_t from, size_t to) override {
     data_[to] = static_cast<const PropertyArray<T>&>(src).data_[from];
+  }
+  bool same_value(size_t i, size_t j) const override {
+    return std::memcmp(&data_[i], &data_[j], sizeof(T)) == 0;
+  }
+  void swap_values(BasePropertyArray& other) override {
+    data_.swap(static_cast<PropertyArray<T>&>(other).data_);
   }
   std::shared_ptr<BasePropertyArray> clone() const override {
     auto c = std::make_shared<PropertyArray<T>>(name(), default_);
@@ -234,6 +245,20 @@ class PropertyContainer {
     for (auto& a : arrays_)
       if (a->name() == name) return a;
     return nullptr;
+  }
+  /// Put `a` in the place of the array of the same name (which is detached); `a` must have
+  /// this container's size. @throws InvalidArgument if there is no array of that name
+  void replace(std::shared_ptr<BasePropertyArray> a) {
+    for (auto& b : arrays_)
+      if (b->name() == a->name()) {
+        if (a->size() != size_)
+          throw InvalidArgument("property '" + a->name() + "': replacement of another size");
+        b->set_attached(false);
+        b = std::move(a);
+        b->set_attached(true);
+        return;
+      }
+    throw InvalidArgument("property '" + a->name() + "': nothing to replace");
   }
   bool remove(const std::string& name) {
     auto it =

@@ -113,28 +113,131 @@ qem::Limits limits_of(const SimplifyOptions& o) {
 }
 
 /// A chunk mesh as a triangle soup (polygons fanned), with each triangle's source face.
+///
+/// A mesh with per-corner (halfedge) properties is split into wedges: the corners of a vertex
+/// with equal values make one soup vertex, so that the values ride with the vertices through
+/// the collapses; a vertex with more than one wedge (on a UV seam) is locked by the caller
+/// (seam_vertex()). A mesh with halfedge or edge properties also records, per triangle, the
+/// mesh halfedge pointing to each corner and which of its sides are sides of the face, so
+/// that the rebuilt mesh can take its corner and edge values.
 struct Soup {
   std::vector<Vec3> points;
   std::vector<std::array<uint32_t, 3>> tris;
   std::vector<uint32_t> source;  // face index of each triangle
+  // (empty unless the mesh has halfedge or edge properties)
+  std::vector<uint32_t> vertex_of;  // per soup vertex: its mesh vertex (empty: the same index)
+  std::vector<uint32_t> corner_of;  // per soup vertex: a halfedge pointing to one of its
+                                    // corners (the wedge's values), ~0u for none
+  std::vector<uint8_t> split;       // per mesh vertex: 1 if it has several wedges
+  std::vector<std::array<uint32_t, 3>> tri_he;  // per triangle: halfedge pointing to corner k
+  std::vector<uint8_t> tri_sides;  // per triangle: bit k if its side ending at corner k is the
+                                   // face's
+  bool corners() const { return !tri_he.empty(); }
+  uint32_t mesh_vertex(uint32_t w) const { return vertex_of.empty() ? w : vertex_of[w]; }
+  bool seam_vertex(uint32_t v) const { return !split.empty() && split[v]; }
 };
+
+/// The user arrays of a property container ("mp:" ones left out).
+std::vector<const BasePropertyArray*> user_arrays(const PropertyContainer& c) {
+  std::vector<const BasePropertyArray*> out;
+  for (const auto& a : c.arrays())
+    if (a->name().compare(0, 3, "mp:") != 0) out.push_back(a.get());
+  return out;
+}
 
 Soup soup_of(const HalfedgeMesh& m) {
   Soup s;  // (on huge pages: fresh memory's first writes are most of the cost here)
-  reserve_huge(s.points, m.positions().size());
-  s.points.insert(s.points.end(), m.positions().begin(), m.positions().end());
+  const std::vector<const BasePropertyArray*> hp = user_arrays(m.halfedge_property_container());
+  const bool corner_data = !hp.empty() || !user_arrays(m.edge_property_container()).empty();
   reserve_huge(s.tris, m.n_faces());
   reserve_huge(s.source, m.n_faces());
-  std::vector<uint32_t> corner;
+  if (hp.empty()) {
+    reserve_huge(s.points, m.positions().size());
+    s.points.insert(s.points.end(), m.positions().begin(), m.positions().end());
+  } else {
+    // wedges: per vertex, its corners grouped by their values (in the order first met)
+    std::vector<uint32_t> first_wedge(m.vertices_size() + 1, 0);
+    std::vector<std::vector<uint32_t>> reps(m.vertices_size());  // representative corners
+    std::vector<uint32_t> wedge_of_corner(m.halfedges_size(), ~0u);
+    auto same = [&](uint32_t a, uint32_t b) {
+      for (const BasePropertyArray* p : hp)
+        if (!p->same_value(a, b)) return false;
+      return true;
+    };
+    for (Face f : m.faces())
+      for (Halfedge h : m.halfedges(f)) {
+        auto& r = reps[m.to_vertex(h).idx()];
+        uint32_t k = 0;
+        while (k < r.size() && !same(r[k], h.idx())) ++k;
+        if (k == r.size()) r.push_back(h.idx());
+        wedge_of_corner[h.idx()] = k;
+      }
+    s.split.assign(m.vertices_size(), 0);
+    for (uint32_t v = 0; v < m.vertices_size(); ++v) {
+      first_wedge[v + 1] = first_wedge[v] + std::max<uint32_t>(1, uint32_t(reps[v].size()));
+      s.split[v] = reps[v].size() > 1;
+    }
+    const uint32_t n = first_wedge.back();
+    s.points.resize(n);
+    s.vertex_of.resize(n);
+    s.corner_of.assign(n, ~0u);
+    for (uint32_t v = 0; v < m.vertices_size(); ++v)
+      for (uint32_t w = first_wedge[v]; w < first_wedge[v + 1]; ++w) {
+        s.points[w] = m.positions()[v];
+        s.vertex_of[w] = v;
+        if (w - first_wedge[v] < reps[v].size()) s.corner_of[w] = reps[v][w - first_wedge[v]];
+      }
+    for (uint32_t h = 0; h < wedge_of_corner.size(); ++h)
+      if (wedge_of_corner[h] != ~0u)
+        wedge_of_corner[h] += first_wedge[m.to_vertex(Halfedge(m.chunk_id(), h)).idx()];
+    std::vector<uint32_t> corner, he;
+    for (Face f : m.faces()) {
+      corner.clear(), he.clear();
+      for (Halfedge h : m.halfedges(f))
+        corner.push_back(wedge_of_corner[h.idx()]), he.push_back(h.idx());
+      for (size_t k = 1; k + 1 < corner.size(); ++k) {
+        s.tris.push_back({corner[0], corner[k], corner[k + 1]});
+        s.source.push_back(f.idx());
+        s.tri_he.push_back({he[0], he[k], he[k + 1]});
+        // sides ending at corners 0, k, k+1: from the last corner, from k-1, from k
+        s.tri_sides.push_back(uint8_t((k + 2 == corner.size() ? 1 : 0) | (k == 1 ? 2 : 0) | 4));
+      }
+    }
+    return s;
+  }
+  std::vector<uint32_t> corner, he;
   for (Face f : m.faces()) {
-    corner.clear();
-    for (Vertex v : m.vertices(f)) corner.push_back(v.idx());
+    corner.clear(), he.clear();
+    for (Halfedge h : m.halfedges(f)) corner.push_back(m.to_vertex(h).idx()), he.push_back(h.idx());
     for (size_t k = 1; k + 1 < corner.size(); ++k) {
       s.tris.push_back({corner[0], corner[k], corner[k + 1]});
       s.source.push_back(f.idx());
+      if (corner_data) {
+        s.tri_he.push_back({he[0], he[k], he[k + 1]});
+        s.tri_sides.push_back(uint8_t((k + 2 == corner.size() ? 1 : 0) | (k == 1 ? 2 : 0) | 4));
+      }
     }
   }
   return s;
+}
+
+/// Per soup vertex: the lock of its mesh vertex (`per_vertex`), and 1 for a vertex on a seam of
+/// its corner values (several wedges).
+std::vector<uint8_t> soup_locks(const Soup& s, const std::vector<uint8_t>& per_vertex) {
+  if (s.vertex_of.empty()) return per_vertex;
+  std::vector<uint8_t> out(s.points.size());
+  for (uint32_t w = 0; w < out.size(); ++w) {
+    const uint32_t v = s.vertex_of[w];
+    out[w] = std::max<uint8_t>(per_vertex[v], s.seam_vertex(v) ? 1 : 0);
+  }
+  return out;
+}
+
+/// The input points for the engine's fitting: the mesh's own positions when the soup's points
+/// are them (no wedges), else none (the engine keeps a copy).
+qem::InputPoints input_points(const Soup& s, const HalfedgeMesh& m) {
+  if (s.vertex_of.empty()) return &m.positions();
+  return nullptr;
 }
 
 /// Refuse a mesh whose faces use a vertex without a finite position (NaN or infinite: a
@@ -169,10 +272,10 @@ void copy_properties(const PropertyContainer& from, PropertyContainer& to,
   }
 }
 
-/// The surviving triangles of `s` as polygons for build_from_polygons, vertices renumbered by
-/// `new_of_old`, with the triangle each polygon comes from.
+/// The surviving triangles of `s` as polygons for build_from_polygons, soup vertices renumbered
+/// by `new_of_soup`, with the triangle each polygon comes from.
 void survivors(const Soup& s, const std::vector<uint8_t>& alive,
-               const std::vector<uint32_t>& new_of_old, std::vector<uint64_t>& offsets,
+               const std::vector<uint32_t>& new_of_soup, std::vector<uint64_t>& offsets,
                std::vector<uint64_t>& indices, std::vector<uint32_t>& tri_of_face) {
   // (reserved first: grown one push at a time, the arrays of a big result were most of the
   // time of turning it back into a mesh)
@@ -187,25 +290,65 @@ void survivors(const Soup& s, const std::vector<uint8_t>& alive,
   offsets.push_back(0);
   for (uint32_t t = 0; t < s.tris.size(); ++t) {
     if (!alive[t]) continue;
-    for (uint32_t v : s.tris[t]) indices.push_back(new_of_old[v]);
+    for (uint32_t v : s.tris[t]) indices.push_back(new_of_soup[v]);
     offsets.push_back(indices.size());
     tri_of_face.push_back(t);
   }
 }
 
-/// Build the simplified mesh: surviving vertices (and those no triangle used) in their old
-/// order, surviving triangles; vertex and face properties carried.
+/// Give the faces of `m` built from soup triangles (face i from triangle tri_of(i)) the corner
+/// and edge values of `old`, the mesh the soup was made of: corner k of a face takes the values
+/// of its soup vertex's wedge, the side ending at corner k those of the edge it comes from (if
+/// it is a side of the old face; the first value met wins where several old edges became one).
+template <class TriOf>
+void carry_corners(const HalfedgeMesh& old, const Soup& s, HalfedgeMesh& m, TriOf tri_of) {
+  if (!s.corners()) return;
+  const auto hp = user_arrays(old.halfedge_property_container());
+  const auto ep = user_arrays(old.edge_property_container());
+  std::vector<std::shared_ptr<BasePropertyArray>> hdst, edst;
+  for (const BasePropertyArray* a : hp)
+    hdst.push_back(m.halfedge_property_container().add_like(*a));
+  for (const BasePropertyArray* a : ep) edst.push_back(m.edge_property_container().add_like(*a));
+  std::vector<uint8_t> edge_done(m.edges_size(), 0);
+  for (Face f : m.faces()) {
+    const uint32_t t = tri_of(f.idx());
+    uint32_t k = 0;
+    for (Halfedge h : m.halfedges(f)) {
+      if (k >= 3) break;
+      if (!hp.empty()) {
+        const uint32_t from = s.corner_of.empty() ? s.tri_he[t][k] : s.corner_of[s.tris[t][k]];
+        if (from != ~0u)
+          for (size_t i = 0; i < hp.size(); ++i) hdst[i]->copy_from(*hp[i], from, h.idx());
+      }
+      const uint32_t e = h.idx() >> 1;
+      if (!ep.empty() && (s.tri_sides[t] >> k & 1) && !edge_done[e]) {
+        edge_done[e] = 1;
+        for (size_t i = 0; i < ep.size(); ++i) edst[i]->copy_from(*ep[i], s.tri_he[t][k] >> 1, e);
+      }
+      ++k;
+    }
+  }
+}
+
+/// Build the simplified mesh: surviving vertices (and, if `keep_unreferenced`, those no
+/// triangle used) in their old order, surviving triangles; every property carried (vertex and
+/// face values of the survivors, corner and edge values as carry_corners() gives them).
 /// @param keep_fans  per old vertex, or empty: never split these (seam vertices)
+/// @param removed    if not null, counts the vertices no face used that were left out
 HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& out,
                      const std::vector<uint8_t>& keep_fans, std::vector<uint32_t>* old_of_new_v,
-                     BuildReport* report) {
+                     BuildReport* report, bool keep_unreferenced, uint64_t* removed = nullptr) {
   std::vector<uint8_t> used(old.vertices_size(), 0);
   for (uint32_t t = 0; t < s.tris.size(); ++t)
     if (out.face_alive[t])
-      for (uint32_t v : s.tris[t]) used[v] = 1;
+      for (uint32_t w : s.tris[t]) used[s.mesh_vertex(w)] = 1;
   std::vector<uint32_t> new_of_old(old.vertices_size(), ~0u), old_of_new;
   for (Vertex v : old.vertices()) {
     const bool isolated_before = old.is_isolated(v);
+    if (isolated_before && !keep_unreferenced && !used[v.idx()]) {
+      if (removed) ++*removed;
+      continue;
+    }
     if (used[v.idx()] || isolated_before) {
       new_of_old[v.idx()] = static_cast<uint32_t>(old_of_new.size());
       old_of_new.push_back(v.idx());
@@ -217,10 +360,19 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
   m.set_precision(old.precision());
   m.metadata() = old.metadata();
   m.reserve(old_of_new.size(), 3 * s.tris.size() / 2, s.tris.size());
-  for (uint32_t o : old_of_new) m.add_vertex(s.points[o]);
+  // a vertex's point: the soup's (moved by the engine), from any of its wedges (locked if more
+  // than one, so all the same)
+  std::vector<uint32_t> soup_of_vertex(old.vertices_size(), ~0u);
+  for (uint32_t w = 0; w < s.points.size(); ++w) {
+    const uint32_t v = s.mesh_vertex(w);
+    if (soup_of_vertex[v] == ~0u) soup_of_vertex[v] = w;
+  }
+  for (uint32_t o : old_of_new) m.add_vertex(s.points[soup_of_vertex[o]]);
+  std::vector<uint32_t> new_of_soup(s.points.size(), ~0u);
+  for (uint32_t w = 0; w < s.points.size(); ++w) new_of_soup[w] = new_of_old[s.mesh_vertex(w)];
   std::vector<uint64_t> offsets, indices;
   std::vector<uint32_t> tri_of_face;
-  survivors(s, out.face_alive, new_of_old, offsets, indices, tri_of_face);
+  survivors(s, out.face_alive, new_of_soup, offsets, indices, tri_of_face);
   copy_properties(old.vertex_property_container(), m.vertex_property_container(), old_of_new);
   std::vector<uint8_t> keep;
   if (!keep_fans.empty()) {
@@ -235,12 +387,39 @@ HalfedgeMesh rebuild(const HalfedgeMesh& old, const Soup& s, const qem::Output& 
   for (size_t i = 0; i < face_source.size(); ++i)
     old_face[i] = s.source[tri_of_face[face_source[i]]];
   copy_properties(old.face_property_container(), m.face_property_container(), old_face);
+  carry_corners(old, s, m, [&](uint32_t f) { return tri_of_face[face_source[f]]; });
   // vertices added by a split (rare after simplification) map to their source copy
   if (old_of_new_v) {
     *old_of_new_v = old_of_new;
     if (m.vertices_size() > old_of_new.size()) old_of_new_v->resize(m.vertices_size(), ~0u);
   }
   return m;
+}
+
+/// Replace `mesh` by `result` (its simplification) keeping the user property arrays of `mesh`
+/// as objects, with the result's values: a Python property object made before the run keeps
+/// working on the simplified mesh.
+void adopt_result(HalfedgeMesh& mesh, HalfedgeMesh&& result) {
+  using Get = PropertyContainer& (HalfedgeMesh::*)();
+  std::vector<std::vector<std::shared_ptr<BasePropertyArray>>> kept(4);
+  const Get kinds[4] = {
+      &HalfedgeMesh::vertex_property_container, &HalfedgeMesh::halfedge_property_container,
+      &HalfedgeMesh::edge_property_container, &HalfedgeMesh::face_property_container};
+  for (int k = 0; k < 4; ++k) {
+    PropertyContainer& from = (mesh.*kinds[k])();
+    PropertyContainer& to = (result.*kinds[k])();
+    for (const auto& a : from.arrays()) {
+      if (a->name().compare(0, 3, "mp:") == 0) continue;
+      auto b = to.find(a->name());
+      if (!b || b->type_info() != a->type_info()) continue;
+      a->swap_values(*b);
+      to.replace(a);  // the old object, now holding the result's values
+    }
+  }
+  mesh = std::move(result);
+  // (the move detached what the mesh held before: the kept objects are its arrays again)
+  for (int k = 0; k < 4; ++k)
+    for (const auto& a : (mesh.*kinds[k])().arrays()) a->set_attached(true);
 }
 
 }  // namespace
@@ -267,9 +446,12 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
     if (movable && !(*movable)[v.idx()]) locked[v.idx()] = 1;
     if (opt.lock_boundary && mesh.is_boundary(v)) locked[v.idx()] = 1;
   }
+  locked = soup_locks(s, locked);
   qem::Limits L = limits_of(opt);
-  const Target want = target_of(opt, s.tris.size(), mesh.n_vertices());
-  const uint64_t unreferenced = want.vertices ? unreferenced_vertices(mesh) : 0;
+  // (the faces as the user sees them: a polygon counts once, though the engine fans it)
+  const Target want = target_of(opt, mesh.n_faces(), mesh.n_vertices());
+  const uint64_t unreferenced =
+      opt.keep_unreferenced && want.vertices ? unreferenced_vertices(mesh) : 0;
   check_room(want, unreferenced, mesh.n_vertices());
   aim(L, want, unreferenced);
   res.target_faces = L.target_faces;
@@ -289,10 +471,12 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
                                                   std::max<double>(1, start_faces - goal_faces)));
         return cancelled;
       },
-      &mesh.positions());
+      input_points(s, mesh));
   if (cancelled) throw Cancelled();
   BuildReport br;
-  mesh = rebuild(mesh, s, out, {}, nullptr, &br);
+  HalfedgeMesh result =
+      rebuild(mesh, s, out, {}, nullptr, &br, opt.keep_unreferenced, &res.unreferenced_removed);
+  adopt_result(mesh, std::move(result));
   res.faces_after = mesh.n_faces();
   res.vertices_after = mesh.n_vertices();
   res.collapses = out.collapses;
@@ -346,23 +530,29 @@ std::vector<uint8_t> chunk_locks(const Chunk& ch, const Selection* movable, bool
 /// Simplify one chunk in place to `target` faces / `max_error`; returns the engine output
 /// (for its curve and steps when `record`) and, if `apply`, replaces the chunk's mesh.
 /// `replay`: the steps of a recorded run on this chunk as it is, redone instead of a new run.
+/// `removed`: if not null, counts the vertices no face used that the rebuilt chunk left out.
 qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOptions& opt,
                            const Target& target, double max_error, bool record, bool apply,
-                           const std::vector<qem::Step>* replay = nullptr) {
+                           const std::vector<qem::Step>* replay = nullptr,
+                           std::atomic<uint64_t>* removed = nullptr) {
   check_finite(ch);
   std::vector<uint8_t> seam;
   std::vector<uint8_t> locked = chunk_locks(ch, movable, opt.lock_boundary, &seam);
   Soup s = soup_of(ch.mesh);
+  locked = soup_locks(s, locked);
   qem::Limits L = limits_of(opt);
-  aim(L, target, target.vertices ? unreferenced_vertices(ch.mesh) : 0);
+  aim(L, target, target.vertices && opt.keep_unreferenced ? unreferenced_vertices(ch.mesh) : 0);
   L.max_error = max_error;
   if (!apply) L.fit_iterations = 0;  // an error curve only
-  qem::Output out =
-      replay ? qem::replay(s.points, s.tris, locked, L, *replay, &ch.mesh.positions())
-             : qem::simplify(s.points, s.tris, locked, L, record, {}, &ch.mesh.positions());
+  const qem::InputPoints input = input_points(s, ch.mesh);
+  qem::Output out = replay ? qem::replay(s.points, s.tris, locked, L, *replay, input)
+                           : qem::simplify(s.points, s.tris, locked, L, record, {}, input);
   if (apply) {
     std::vector<uint32_t> old_of_new;
-    HalfedgeMesh m = rebuild(ch.mesh, s, out, seam, &old_of_new, nullptr);
+    uint64_t dropped = 0;
+    HalfedgeMesh m =
+        rebuild(ch.mesh, s, out, seam, &old_of_new, nullptr, opt.keep_unreferenced, &dropped);
+    if (removed) *removed += dropped;
     std::vector<uint64_t> ids(m.vertices_size());
     for (size_t i = 0; i < ids.size(); ++i)
       ids[i] = old_of_new[i] != ~0u ? ch.global_ids[old_of_new[i]]
@@ -370,18 +560,23 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
     // The seam vertices are locked, so they survive, renumbered; the border halfedges get new
     // indices that only the rematch after the pass knows. Until then the table lists the seam
     // vertices alone, so that the chunk stays consistent if it is written back meanwhile.
+    // (a seam copy no face of this chunk uses any more goes; the rematch finds it elsewhere)
     std::vector<uint32_t> new_of_old(ch.mesh.vertices_size(), Handle::kInvalidIndex);
     for (uint32_t i = 0; i < old_of_new.size(); ++i)
       if (old_of_new[i] != ~0u) new_of_old[old_of_new[i]] = i;
-    for (uint32_t& l : ch.seams.vertex_local) {
-      l = new_of_old[l];
-      if (l == Handle::kInvalidIndex)
-        throw InvalidArgument("simplify: chunk " + std::to_string(ch.id) +
-                              " lost a seam vertex (it must stay locked)");
+    const SeamTable& was = ch.seams;
+    SeamTable now;
+    for (size_t i = 0; i < was.n_seam_vertices(); ++i) {
+      const uint32_t l = new_of_old[was.vertex_local[i]];
+      if (l == Handle::kInvalidIndex) continue;
+      now.vertex_local.push_back(l);
+      now.vertex_global.push_back(was.vertex_global[i]);
+      now.vertex_owner.push_back(was.vertex_owner[i]);
+      now.copy_chunks.insert(now.copy_chunks.end(), was.copy_chunks.begin() + was.copy_offsets[i],
+                             was.copy_chunks.begin() + was.copy_offsets[i + 1]);
+      now.copy_offsets.push_back(static_cast<uint32_t>(now.copy_chunks.size()));
     }
-    ch.seams.border_halfedge.clear();
-    ch.seams.twin_chunk.clear();
-    ch.seams.twin_halfedge.clear();
+    ch.seams = std::move(now);
     ch.mesh = std::move(m);
     ch.global_ids = std::move(ids);
   }
@@ -454,6 +649,51 @@ void copy_member_properties(const std::vector<const Chunk*>& ms, Container conta
     }
   }
 }
+/// The corner (halfedge) and edge values of the members' faces for the faces of `m`: face i
+/// of `m` is member face src_of(i) = (member, face), its corners in the same order. An edge
+/// takes the values of the first member edge met.
+template <class SrcOf>
+void copy_member_corners(const std::vector<const Chunk*>& ms, HalfedgeMesh& m, SrcOf src_of) {
+  const auto hp = user_arrays(ms[0]->mesh.halfedge_property_container());
+  const auto ep = user_arrays(ms[0]->mesh.edge_property_container());
+  if (hp.empty() && ep.empty()) return;
+  struct Pair {
+    std::shared_ptr<BasePropertyArray> dst;
+    std::vector<std::shared_ptr<BasePropertyArray>> src;  // per member (may be null)
+  };
+  auto pairs = [&](const std::vector<const BasePropertyArray*>& first, bool edges) {
+    std::vector<Pair> out;
+    for (const BasePropertyArray* a : first) {
+      Pair p;
+      p.dst = edges ? m.edge_property_container().add_like(*a)
+                    : m.halfedge_property_container().add_like(*a);
+      for (const Chunk* c : ms)
+        p.src.push_back(edges ? c->mesh.edge_property_container().find(a->name())
+                              : c->mesh.halfedge_property_container().find(a->name()));
+      out.push_back(std::move(p));
+    }
+    return out;
+  };
+  std::vector<Pair> H = pairs(hp, false), E = pairs(ep, true);
+  std::vector<uint8_t> edge_done(m.edges_size(), 0);
+  for (Face f : m.faces()) {
+    const auto [k, sf] = src_of(f.idx());
+    const HalfedgeMesh& src = ms[k]->mesh;
+    Halfedge a = src.halfedge(Face(src.chunk_id(), sf));
+    for (Halfedge h : m.halfedges(f)) {
+      for (Pair& p : H)
+        if (p.src[k]) p.dst->copy_from(*p.src[k], a.idx(), h.idx());
+      const uint32_t e = h.idx() >> 1;
+      if (!edge_done[e]) {
+        edge_done[e] = 1;
+        for (Pair& p : E)
+          if (p.src[k]) p.dst->copy_from(*p.src[k], a.idx() >> 1, e);
+      }
+      a = src.next_halfedge(a);
+    }
+  }
+}
+
 const PropertyContainer& vertex_props(const HalfedgeMesh& m) {
   return m.vertex_property_container();
 }
@@ -522,6 +762,7 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
   m.build_from_polygons(offsets.data(), indices.data(), offsets.size() - 1, &face_source, &outside);
   copy_member_properties(ms, face_props, m.face_property_container(), face_source.size(),
                          [&](uint32_t i) { return fsrc[face_source[i]]; });
+  copy_member_corners(ms, m, [&](uint32_t i) { return fsrc[face_source[i]]; });
   for (uint32_t i = static_cast<uint32_t>(out.global_ids.size()); i < m.vertices_size(); ++i)
     out.global_ids.push_back(local_global_id(id, i));  // split copies (rare)
   for (uint32_t i = 0; i < outside.size(); ++i)
@@ -540,6 +781,20 @@ Chunk merge_group(const std::vector<const Chunk*>& ms, uint32_t id, uint32_t lo,
 /// the source face; user locks from the temporary lock property.
 Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const SimplifyOptions& opt,
                       const Target& goal, SimplifyResult& res) {
+  if (!user_arrays(ms[0]->mesh.halfedge_property_container()).empty() ||
+      !user_arrays(ms[0]->mesh.edge_property_container()).empty()) {
+    // Corner and edge values need the members' faces as a mesh (wedges, edges): merged first,
+    // then simplified as one chunk (no seams are left).
+    for (const Chunk* c : ms) check_finite(*c);
+    Chunk merged = merge_group(ms, id, 0, static_cast<uint32_t>(ms.size()));
+    std::atomic<uint64_t> removed{0};
+    qem::Output o =
+        simplify_chunk(merged, nullptr, opt, goal, opt.max_error, false, true, nullptr, &removed);
+    res.collapses += o.collapses;
+    res.max_error = std::max(res.max_error, o.max_error);
+    res.unreferenced_removed += removed;
+    return merged;
+  }
   struct Ref {
     uint64_t g;
     uint32_t k, l;
@@ -609,7 +864,9 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
     }
   });
   qem::Limits L = limits_of(opt);
-  aim(L, goal, uint64_t(std::count(isolated.begin(), isolated.end(), uint8_t(1))));
+  aim(L, goal,
+      opt.keep_unreferenced ? uint64_t(std::count(isolated.begin(), isolated.end(), uint8_t(1)))
+                            : 0);
   L.lock_boundary = opt.lock_boundary;
   qem::Output o = qem::simplify(s.points, s.tris, locked, L, false);
   res.collapses += o.collapses;
@@ -623,11 +880,16 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
   HalfedgeMesh& m = out.mesh;
   take_members_file_data(ms, m);
   std::vector<uint32_t> new_of_old(vsrc.size(), ~0u), old_of_new;
-  for (uint32_t v = 0; v < vsrc.size(); ++v)
+  for (uint32_t v = 0; v < vsrc.size(); ++v) {
+    if (isolated[v] && !opt.keep_unreferenced && !used[v]) {
+      ++res.unreferenced_removed;
+      continue;
+    }
     if (used[v] || isolated[v]) {
       new_of_old[v] = static_cast<uint32_t>(old_of_new.size());
       old_of_new.push_back(v);
     }
+  }
   for (uint32_t v : old_of_new) {
     m.add_vertex(s.points[v]);
     out.global_ids.push_back(gids[v]);
@@ -761,10 +1023,17 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
   pass.chunks = L;
   pass.faces_before = mesh.n_faces();
+  std::atomic<uint64_t> removed{0};  // vertices no face used, left out of the rebuilt chunks
+  struct Count {                     // (into the result however the pass returns)
+    std::atomic<uint64_t>& n;
+    SimplifyResult& res;
+    ~Count() { res.unreferenced_removed += n; }
+  } count{removed, res};
   if (L == 1) {  // one chunk, no seams: straight to the goal
     mesh.for_each_chunk_mut(
         [&](Chunk& ch) {
-          qem::Output o = simplify_chunk(ch, movable, opt, aim_at, opt.max_error, false, true);
+          qem::Output o = simplify_chunk(ch, movable, opt, aim_at, opt.max_error, false, true,
+                                         nullptr, &removed);
           res.collapses += o.collapses;
           res.max_error = std::max(res.max_error, o.max_error);
           chunk_error[ch.id] = o.max_error;
@@ -872,7 +1141,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
             sampled ? uint64_t(double(ch.mesh.n_faces()) * frac / 8) : keep[ch.id];
         std::vector<qem::Step> st = std::move(steps[ch.id]);
         qem::Output o = simplify_chunk(ch, movable, opt, {target, 0}, limit, false, true,
-                                       st.empty() ? nullptr : &st);
+                                       st.empty() ? nullptr : &st, &removed);
         records[ch.id] = seam_records_of(ch);
         collapses += o.collapses;
         chunk_error[ch.id] = o.max_error;
@@ -916,7 +1185,8 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   const Target want = target_of(opt, res.faces_before, res.vertices_before);
   res.target_faces = want.faces;
   res.target_vertices = want.vertices;
-  if (want.vertices && want.vertices < res.vertices_before) {  // (one read of the chunks)
+  if (opt.keep_unreferenced && want.vertices &&
+      want.vertices < res.vertices_before) {  // (one read of the chunks)
     std::atomic<uint64_t> unreferenced{0};
     mesh.for_each_chunk([&](const Chunk& ch) { unreferenced += unreferenced_vertices(ch.mesh); });
     check_room(want, unreferenced, res.vertices_before);

@@ -28,11 +28,14 @@ enum class SimplifyCost {
 /// Options of simplify(). The target is the first of n_faces, n_vertices, ratio that is set;
 /// with none set, half the faces. Every guard is off at 0 (the paper's defaults).
 struct SimplifyOptions {
-  uint64_t n_faces = 0;         ///< target number of faces
-  uint64_t n_vertices = 0;      ///< target number of vertices (the paper's parameter): of the
-                                ///< whole result, vertices no face uses included (they are
-                                ///< kept; there must be fewer of them than this)
-  double ratio = 0;             ///< target faces as a fraction of the input's, in (0, 1]
+  uint64_t n_faces = 0;     ///< target number of faces (the result's are triangles)
+  uint64_t n_vertices = 0;  ///< target number of vertices of the whole result (the paper's
+                            ///< parameter); with keep_unreferenced, those no face uses
+                            ///< count too (there must be fewer of them than this)
+  double ratio = 0;         ///< target faces as a fraction of the input's faces as they
+                            ///< are (polygons count once), in (0, 1]
+  /// Keep the vertices no face uses (a scan's stray points) instead of removing them.
+  bool keep_unreferenced = false;
   double max_error = 0;         ///< stop before a collapse whose error (a distance, see result)
                                 ///< exceeds this; 0 = no limit
   double aspect_ratio = 0;      ///< reject collapses creating a triangle of aspect ratio above
@@ -82,8 +85,7 @@ struct SimplifyResult {
   /// more than 1% means the run stopped early: at the error limit, or where no collapse the
   /// locks and guards allow was left (see target_met()).
   uint64_t target_faces = 0;
-  /// The vertices aimed at (n_vertices, when it is the target; else 0). They count every
-  /// vertex of the result, those no face uses too (a scan's stray points, which are kept).
+  /// The vertices aimed at (n_vertices, when it is the target; else 0), of the whole result.
   uint64_t target_vertices = 0;
   /// faces_after (or vertices_after, for a vertex target) is within 1% (and two) of the
   /// target.
@@ -92,6 +94,8 @@ struct SimplifyResult {
                            : faces_after <= target_faces + target_faces / 100 + 2;
   }
   uint64_t vertices_before = 0, vertices_after = 0;
+  /// Vertices no face used that the run removed (0 with keep_unreferenced).
+  uint64_t unreferenced_removed = 0;
   uint64_t collapses = 0;
   /// Largest error of a collapse done: the root mean square distance from the new vertex to
   /// the planes of the original faces it stands for (area weighted; boundary planes
@@ -108,9 +112,20 @@ struct SimplifyResult {
 /// threads sizes the threads' part by it.
 constexpr uint64_t kChunkWorkBytesPerFace = 400;
 
-/// Simplify an in-memory mesh in place (triangles; polygons are fanned into triangles first).
-/// Vertex and face properties of the surviving elements are kept (a moved vertex keeps its
-/// own values); halfedge and edge properties are dropped. Coordinates far from the origin (a
+/// Simplify an in-memory mesh in place. The result is made of triangles: polygons are fanned
+/// into triangles first, and targets count the faces as they were (a ratio of 0.5 of a quad
+/// mesh gives as many triangles as it had quads); the result never has more faces than the
+/// input. Every property survives:
+///  - vertex properties of the surviving vertices (a vertex moved by a collapse keeps its own
+///    values: the collapse keeps one of the edge's two vertices);
+///  - face properties of the surviving faces (a fanned polygon's triangles take its values);
+///  - halfedge (per-corner) properties, such as texture coordinates and corner normals: the
+///    corners of a vertex with equal values form one wedge, which moves with the vertex; a
+///    vertex whose corners differ (on a UV seam, a crease of corner normals) is locked, so
+///    seams keep their place and their values on both sides, and no chart tears;
+///  - edge properties of the edges that survive (an edge made by a collapse takes the values of
+///    an edge it replaces), the fans' diagonals getting the default value.
+/// Vertices no face uses are removed unless keep_unreferenced. Coordinates far from the origin (a
 /// georeferenced scan) are simplified as well as at the origin (the run is relative to the
 /// mesh's centre; vertices it does not move keep their coordinates bit for bit), and a mesh
 /// read from doubles stays in doubles.

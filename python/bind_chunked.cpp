@@ -1184,6 +1184,7 @@ py::dict simplify_result(const SimplifyResult& r) {
   d["target_met"] = r.target_met();
   d["vertices_before"] = r.vertices_before;
   d["vertices_after"] = r.vertices_after;
+  d["unreferenced_removed"] = r.unreferenced_removed;
   d["collapses"] = r.collapses;
   d["max_error"] = r.max_error;
   d["seconds"] = r.seconds;
@@ -1271,9 +1272,11 @@ void bind_simplification(py::module_& m) {
       [](py::object mesh, py::object selection, uint64_t n_vertices, double aspect_ratio,
          double edge_length, unsigned max_valence, double normal_deviation, double hausdorff_error,
          uint64_t n_faces, double ratio, double max_error, bool lock_boundary,
-         unsigned fit_iterations, const std::string& cost, bool keep_levels) {
+         unsigned fit_iterations, const std::string& cost, bool keep_levels,
+         bool keep_unreferenced) {
         SimplifyOptions o;
         o.keep_levels = keep_levels;
+        o.keep_unreferenced = keep_unreferenced;
         o.n_vertices = n_vertices;
         o.aspect_ratio = aspect_ratio;
         o.edge_length = edge_length;
@@ -1328,14 +1331,20 @@ void bind_simplification(py::module_& m) {
       py::arg("normal_deviation") = 0.0, py::arg("hausdorff_error") = 0.0, py::arg("n_faces") = 0,
       py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
       py::arg("fit_iterations") = 2, py::arg("cost") = "volume", py::arg("keep_levels") = false,
+      py::arg("keep_unreferenced") = false,
       "simplify(mesh, selection=None, n_vertices=0, aspect_ratio=0, edge_length=0,\n"
       "         max_valence=0, normal_deviation=0, hausdorff_error=0, n_faces=0, ratio=0,\n"
       "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume',\n"
-      "         keep_levels=False)\n"
+      "         keep_levels=False, keep_unreferenced=False)\n"
       "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
       "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
-      "ratio (default half the faces); max_error stops earlier. n_vertices counts every vertex\n"
-      "of the result, those no face uses too (they are kept). Guards (0 = off): aspect ratio\n"
+      "ratio (default half the faces); max_error stops earlier. Faces count as they are (a\n"
+      "polygon once; the result is triangles, never more faces than the input). Vertices no\n"
+      "face uses (stray points) are removed (counted in unreferenced_removed) unless\n"
+      "keep_unreferenced, when n_vertices counts them too. Every property survives: vertex and\n"
+      "face values of the survivors, corner (halfedge) values such as texture coordinates with\n"
+      "their seams (a vertex on a UV seam is locked), edge values of the edges kept. Guards (0 = "
+      "off): aspect ratio\n"
       "(1 = equilateral), longest new edge, vertex valence, normal deviation in degrees,\n"
       "Hausdorff distance to the original vertices. fit_iterations: rounds of moving the free\n"
       "vertices to fit the input surface at the end (0 = off; not with the guards).\n"
@@ -1344,7 +1353,8 @@ void bind_simplification(py::module_& m) {
       "keep_levels (stores): keep the input and every pass as levels of detail in the store\n"
       "(ChunkedMesh.lod_levels(), lod_chunk()).\n"
       "Returns faces/vertices before and after, target_faces / target_vertices and\n"
-      "target_met, the largest collapse error, time and per-pass figures.");
+      "target_met, unreferenced_removed, the largest collapse error, time and per-pass\n"
+      "figures.");
 }
 
 }  // namespace

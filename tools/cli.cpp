@@ -62,14 +62,16 @@ const char* kUsage =
     "      --memory sets MESHPIPE_MEMORY_BUDGET for the stores it opens\n"
     "  simplify IN OUT (--ratio R | --faces N | --vertices N) [--max-error E]\n"
     "           [--lock-boundary] [--fit N] [--cost volume|quadric] [--memory SIZE]\n"
-    "           [--tmp DIR] [--keep-levels]\n"
+    "           [--tmp DIR] [--keep-levels] [--keep-unreferenced]\n"
     "      edge-collapse simplification; IN and OUT are both files or both stores (a store is\n"
     "      simplified chunk by chunk within SIZE, seams locked and then regrouped; a file too\n"
     "      big for SIZE goes through a temporary store in DIR, default beside OUT); --fit N\n"
     "      rounds of fitting the vertices to the input at the end (default 2, 0 = off);\n"
     "      --cost: the memoryless volume cost (default, lowest mean error) or the input's\n"
-    "      quadrics alone (faster); --vertices counts every vertex of the result, those\n"
-    "      no face uses too (kept); says so if it stops above the target (the error\n"
+    "      quadrics alone (faster); faces count as they are (a polygon once; the result\n"
+    "      is triangles), every property is kept (UVs with their seams); vertices no face\n"
+    "      uses are removed unless --keep-unreferenced (--vertices counts them then); says\n"
+    "      so if it stops above the target (the error\n"
     "      limit, or no collapse the locks and guards allow); --keep-levels (stores): the\n"
     "      output store keeps the input and every pass as levels of detail (info lists them)\n"
     "  compare A B [--samples N] [--memory SIZE]\n"
@@ -319,7 +321,7 @@ ChunkedMesh open_any(const std::string& p, uint64_t budget) {
 int cmd_simplify(int argc, char** argv) {
   Args a = parse(argc, argv, 2,
                  {"ratio", "faces", "vertices", "max-error", "fit", "cost", "memory", "tmp"},
-                 {"lock-boundary", "stats", "keep-levels"});
+                 {"lock-boundary", "stats", "keep-levels", "keep-unreferenced"});
   if (a.positional.size() != 2) throw UsageError("simplify takes IN and OUT");
   const std::string &in = a.positional[0], &out = a.positional[1];
   SimplifyOptions o;
@@ -333,6 +335,7 @@ int cmd_simplify(int argc, char** argv) {
   if (o.max_error && !o.ratio && !o.n_faces && !o.n_vertices) o.n_faces = 1;
   o.lock_boundary = a.options.count("lock-boundary") > 0;
   o.keep_levels = a.options.count("keep-levels") > 0;
+  o.keep_unreferenced = a.options.count("keep-unreferenced") > 0;
   if (o.keep_levels && !is_store_dir(in))
     throw UsageError(
         "simplify: --keep-levels keeps the levels in the output store: IN and OUT must be "
@@ -375,6 +378,9 @@ int cmd_simplify(int argc, char** argv) {
       (unsigned long long)r.faces_after, (unsigned long long)r.vertices_before,
       (unsigned long long)r.vertices_after, (unsigned long long)r.collapses, r.max_error, r.seconds,
       peak_rss_bytes() / 1048576.0);
+  if (r.unreferenced_removed)
+    std::printf("  removed %llu vertices no face used (--keep-unreferenced keeps them)\n",
+                (unsigned long long)r.unreferenced_removed);
   for (size_t i = 0; i < r.passes.size(); ++i)
     std::printf(
         "  pass %zu: %llu chunks, %llu -> %llu faces, error budget %.6g, %.2f s\n", i + 1,

@@ -349,7 +349,20 @@ TEST(Simplify, MessyMeshesGiveValidMeshesThatKeepTheirLocksAndPieces) {
       for (Vertex v : m.vertices())
         if (m.is_boundary(v))
           locked.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
-    const uint64_t pieces = connected_components(ChunkedMesh::from_mesh(m)).n_components;
+    o.keep_unreferenced = I(0, 1);
+    // every piece stays; the stray points (each a piece of its own) only if kept
+    uint64_t pieces = connected_components(ChunkedMesh::from_mesh(m)).n_components;
+    if (!o.keep_unreferenced) {               // (a locked stray point goes as the others)
+      std::set<std::array<double, 3>> still;  // where a locked vertex that a face uses is
+      for (Vertex v : m.vertices()) {
+        pieces -= m.is_isolated(v);
+        const bool lock =
+            (!movable.empty() && !movable[v.idx()]) || (o.lock_boundary && m.is_boundary(v));
+        if (lock && !m.is_isolated(v))
+          still.insert({m.position(v).x(), m.position(v).y(), m.position(v).z()});
+      }
+      locked = still;
+    }
     HalfedgeMesh s = m;
     try {
       if (!as_store) {
@@ -406,6 +419,7 @@ TEST(Simplify, ANonFinitePositionIsRefusedByNameAndNothingChanges) {
     m.add_vertex(stray);  // unused by any face: not in the way
     const HalfedgeMesh before = m;
     SimplifyOptions o;
+    o.keep_unreferenced = true;  // (what this test is about keeps them)
     o.ratio = 0.1;
     try {
       simplify(m, nullptr, o);
@@ -473,6 +487,7 @@ TEST(Simplify, AGeoreferencedScanSimplifiesAsWellAsOneAtTheOrigin) {
       rim.insert({geo.position(v).x(), geo.position(v).y(), geo.position(v).z()});
   ASSERT_GT(rim.size(), 100u);
   SimplifyOptions o;
+  o.keep_unreferenced = true;  // (what this test is about keeps them)
   o.ratio = 0.1;
   o.lock_boundary = true;
   simplify(at0, nullptr, o);
@@ -503,6 +518,7 @@ TEST(Simplify, AnyUnitGivesTheSameResult) {
   // 1e200 they overflowed and the run stopped at half the faces).
   const HalfedgeMesh base = bumpy_grid(40);
   SimplifyOptions o;
+  o.keep_unreferenced = true;  // (what this test is about keeps them)
   o.ratio = 0.1;
   HalfedgeMesh ref = base;
   const SimplifyResult r0 = simplify(ref, nullptr, o);
@@ -753,6 +769,7 @@ TEST(Simplify, AVertexTargetCountsEveryVertexAndIsMet) {
   for (bool lock : {false, true}) {
     HalfedgeMesh m = scan;
     SimplifyOptions o;
+    o.keep_unreferenced = true;  // (what this test is about keeps them)
     o.n_vertices = 3000;
     o.lock_boundary = lock;
     const SimplifyResult r = simplify(m, nullptr, o);
@@ -767,6 +784,7 @@ TEST(Simplify, AVertexTargetCountsEveryVertexAndIsMet) {
   {  // fewer than the stray points: refused, the mesh unchanged
     HalfedgeMesh m = scan;
     SimplifyOptions o;
+    o.keep_unreferenced = true;  // (what this test is about keeps them)
     o.n_vertices = stray;
     EXPECT_THROW(simplify(m, nullptr, o), InvalidArgument);
     EXPECT_EQ(m.n_faces(), scan.n_faces());
@@ -778,6 +796,7 @@ TEST(Simplify, AVertexTargetCountsEveryVertexAndIsMet) {
     ChunkedMesh cm = ChunkedMesh::open(store, 4 << 20);  // (not all of it as one chunk)
     ASSERT_GT(cm.n_chunks(), 16u);
     SimplifyOptions o;
+    o.keep_unreferenced = true;  // (what this test is about keeps them)
     o.n_vertices = target;
     const SimplifyResult r = simplify(cm, nullptr, o);
     EXPECT_NEAR(double(cm.n_vertices()), double(target), 0.01 * target) << target;

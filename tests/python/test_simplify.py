@@ -27,15 +27,20 @@ def test_listing9_as_printed_keeps_the_locked_boundary():
                                     edge_length=0, max_valence=0, normal_deviation=0,
                                     hausdorff_error=0)
     assert r["faces_after"] < r["faces_before"] / 4
-    # the vertices asked for, exactly: the bunny's 1113 vertices no face uses are kept and
-    # counted (the face target scaled by 8000 / 35947 that it used to be left 8 949)
+    # the vertices asked for, exactly; the bunny's 1113 vertices no face uses are removed
     assert mesh.n_vertices() == 8_000 and r["vertices_after"] == 8_000
     assert r["target_vertices"] == 8_000 and r["target_faces"] == 0 and r["target_met"]
-    assert sum(mesh.is_isolated(v) for v in mesh.vertices()) == 1113
+    assert sum(mesh.is_isolated(v) for v in mesh.vertices()) == 0
+    assert r["unreferenced_removed"] == 1113
     assert mesh.is_valid_topology()
     pts = {tuple(p) for p in mesh.points()}
     assert rim_points <= pts  # every boundary vertex kept, bit for bit
     assert mesh.select_boundary_edges().n_selected() == 223
+    # kept on request, and counted by n_vertices
+    mesh = mp.load(BUNNY)
+    r = MeshSimplification.simplify(mesh, n_vertices=8_000, keep_unreferenced=True)
+    assert mesh.n_vertices() == 8_000 and r["unreferenced_removed"] == 0
+    assert sum(mesh.is_isolated(v) for v in mesh.vertices()) == 1113
 
 
 def bunny_store(tmp_path):
@@ -52,8 +57,10 @@ def test_a_vertex_target_is_met_on_a_store_and_must_leave_room_for_the_surface(t
     assert abs(mesh.n_vertices() - 4_000) <= 40 and r["target_met"]
     mesh = mp.load(BUNNY)
     with pytest.raises(ValueError, match="1113 vertices are used by no face"):
-        mp.MeshSimplification.simplify(mesh, n_vertices=1_000)
+        mp.MeshSimplification.simplify(mesh, n_vertices=1_000, keep_unreferenced=True)
     assert mesh.n_faces() == 69451  # unchanged
+    r = mp.MeshSimplification.simplify(mesh, n_vertices=1_000)  # they go by default
+    assert mesh.n_vertices() == 1_000 and r["unreferenced_removed"] == 1113
 
 
 @needs_bunny
