@@ -76,6 +76,11 @@ PROPERTY_TYPES = ("int", "float", "double", "vec2", "vec3", "vec4")
 _HANDLE_KIND = {Vertex: "vertex", Halfedge: "halfedge", Edge: "edge", Face: "face"}
 
 
+def _check_mesh(mesh, what):
+    if not isinstance(mesh, (Mesh, ChunkedMesh)):
+        raise TypeError(f"{what}: a Mesh or ChunkedMesh is expected, not {type(mesh).__name__}")
+
+
 def _check_kind_type(kind, type=None):
     if kind not in ELEMENT_KINDS:
         raise ValueError(f"unknown element kind {kind!r}; expected one of {ELEMENT_KINDS}")
@@ -88,6 +93,7 @@ def add_property(mesh, kind, type, name, default_value=None):
 
     Example: ``add_property(mesh, "vertex", "float", "quality", 1.0)``.
     """
+    _check_mesh(mesh, "add_property")
     _check_kind_type(kind, type)
     method = getattr(mesh, f"add_{kind}_{type}_property")
     return method(name) if default_value is None else method(name, default_value)
@@ -96,12 +102,14 @@ def add_property(mesh, kind, type, name, default_value=None):
 def get_property(mesh, kind, name):
     """The ``kind`` property called ``name`` whatever its type (e.g. a VertexVec3Property), or
     None."""
+    _check_mesh(mesh, "get_property")
     _check_kind_type(kind)
     return getattr(mesh, f"get_{kind}_property")(name)
 
 
 def property_names(mesh):
     """``{kind: [names]}`` for every element kind."""
+    _check_mesh(mesh, "property_names")
     return {kind: getattr(mesh, f"{kind}_properties")() for kind in ELEMENT_KINDS}
 
 
