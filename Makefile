@@ -9,7 +9,7 @@ WERROR     ?= $(if $(CI),ON,OFF)
 CMAKE_ARGS ?=
 FUZZ_SECONDS ?= 60
 
-.PHONY: all setup configure build install demo test sanitize fuzz fuzz-smoke bench format clean
+.PHONY: all setup configure build install demo test sanitize tsan fuzz fuzz-smoke bench format clean
 
 all: build
 
@@ -46,6 +46,15 @@ sanitize: setup
 	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --output-on-failure -j $(JOBS)
 
+# The C++ tests under ThreadSanitizer (build-tsan/); tests/tsan.supp names what is not ours.
+tsan: setup
+	cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DMESHPIPE_TSAN=ON -DMESHPIPE_PYTHON=OFF -DMESHPIPE_BENCH=OFF \
+	  -DMESHPIPE_WERROR=$(WERROR) $(CMAKE_ARGS)
+	cmake --build build-tsan -j $(JOBS)
+	cd build-tsan && TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 \
+	  suppressions=$(CURDIR)/tests/tsan.supp" ctest --output-on-failure -j $(JOBS)
+
 # The parsers under libFuzzer (tests/fuzz), built with clang-14, ASan and UBSan in build-fuzz/:
 # each harness runs FUZZ_SECONDS on its corpus; a crash, sanitizer report, leak, hang or huge
 # allocation fails the target and leaves the input in build-fuzz/artifacts/.
@@ -67,4 +76,4 @@ format:
 	clang-format -i $$(git ls-files '*.cpp' '*.h')
 
 clean:
-	rm -rf $(BUILD) build-sanitize
+	rm -rf $(BUILD) build-sanitize build-tsan build-fuzz

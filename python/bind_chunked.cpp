@@ -30,6 +30,7 @@
 #include "ops/select.h"
 #include "ops/select_convert.h"
 #include "ops/simplify.h"
+#include "ops/simplify_file.h"
 
 namespace meshpipe::python {
 
@@ -1260,6 +1261,12 @@ void bind_compare(py::module_& m) {
       "'diagonal': of both bounding boxes (the relative unit), 'seconds', 'text': the report}.");
 }
 
+SimplifyCost cost_of(const std::string& cost) {
+  if (cost == "volume") return SimplifyCost::kVolume;
+  if (cost == "quadric") return SimplifyCost::kQuadric;
+  throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
+}
+
 void bind_simplification(py::module_& m) {
   struct MeshSimplification {};
   py::class_<MeshSimplification> c(
@@ -1288,12 +1295,7 @@ void bind_simplification(py::module_& m) {
         o.max_error = max_error;
         o.lock_boundary = lock_boundary;
         o.fit_iterations = fit_iterations;
-        if (cost == "volume")
-          o.cost = SimplifyCost::kVolume;
-        else if (cost == "quadric")
-          o.cost = SimplifyCost::kQuadric;
-        else
-          throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
+        o.cost = cost_of(cost);
         if (!is_chunked(mesh) && !py::isinstance<HalfedgeMesh>(mesh))
           throw py::type_error("simplify: a Mesh or ChunkedMesh is expected, not " +
                                std::string(py::str(py::type::of(mesh).attr("__name__"))));
@@ -1355,6 +1357,49 @@ void bind_simplification(py::module_& m) {
       "Returns faces/vertices before and after, target_faces / target_vertices and\n"
       "target_met, unreferenced_removed, the largest collapse error, time and per-pass\n"
       "figures.");
+  c.def_static(
+      "simplify_file",
+      [](const std::string& input, const std::string& output, uint64_t n_vertices, uint64_t n_faces,
+         double ratio, double max_error, bool lock_boundary, unsigned fit_iterations,
+         const std::string& cost, bool keep_levels, bool keep_unreferenced,
+         const std::string& memory, const std::string& tmp) {
+        SimplifyFileOptions so;
+        SimplifyOptions& o = so.simplify;
+        o.n_vertices = n_vertices;
+        o.n_faces = n_faces;
+        o.ratio = ratio;
+        o.max_error = max_error;
+        o.lock_boundary = lock_boundary;
+        o.fit_iterations = fit_iterations;
+        o.cost = cost_of(cost);
+        o.keep_levels = keep_levels;
+        o.keep_unreferenced = keep_unreferenced;
+        so.memory_budget = memory.empty() ? 0 : parse_memory_size(memory);
+        so.tmp_dir = tmp;
+        PyProgress progress("simplify", true);
+        o.progress = progress.fn();
+        SimplifyFileResult r;
+        {
+          py::gil_scoped_release release;
+          r = simplify_file(input, output, so);
+        }
+        py::dict d = simplify_result(r.simplify);
+        d["out_of_core"] = r.out_of_core;
+        d["estimated_faces"] = r.estimated_faces;
+        return d;
+      },
+      py::arg("input"), py::arg("output"), py::arg("n_vertices") = 0, py::arg("n_faces") = 0,
+      py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
+      py::arg("fit_iterations") = 2, py::arg("cost") = "volume", py::arg("keep_levels") = false,
+      py::arg("keep_unreferenced") = false, py::arg("memory") = "", py::arg("tmp") = "",
+      "simplify_file(input, output, n_vertices=0, n_faces=0, ratio=0, max_error=0,\n"
+      "              lock_boundary=False, fit_iterations=2, cost='volume', keep_levels=False,\n"
+      "              keep_unreferenced=False, memory='', tmp='')\n"
+      "`meshpipe simplify` from Python: two stores (a new output store, copied from the input\n"
+      "and simplified there), or two files (in memory when the file fits `memory`, else out of\n"
+      "core through a temporary store in `tmp`, default beside the output). `memory` is the\n"
+      "peak of the whole run ('1G'; '' = MESHPIPE_MEMORY_BUDGET or half the available RAM).\n"
+      "The output appears only when complete. Returns simplify()'s dict and out_of_core.");
 }
 
 }  // namespace

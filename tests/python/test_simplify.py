@@ -361,3 +361,34 @@ def test_a_run_that_cannot_reach_the_target_says_so(tmp_path):
                            capture_output=True, text=True)
         assert p.returncode == 0, p.stderr
         assert "stopped above the target of 24 faces" in p.stdout
+
+
+def test_simplify_file_from_python(tmp_path):
+    """MeshSimplification.simplify_file is `meshpipe simplify`: files in memory or out of core,
+    stores into a new store; the output appears complete, the input untouched."""
+    import numpy as np
+
+    n = 60
+    x, y = np.meshgrid(np.linspace(0, 1, n + 1), np.linspace(0, 1, n + 1))
+    pts = np.stack([x.ravel(), y.ravel(), 0.05 * np.sin(8 * x.ravel())], axis=1)
+    idx = np.arange((n + 1) ** 2).reshape(n + 1, n + 1)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    ply = str(tmp_path / "g.ply")
+    mp.Mesh.from_arrays(pts, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])).save(ply)
+    faces = 2 * n * n
+    out = str(tmp_path / "g10.ply")
+    r = mp.MeshSimplification.simplify_file(ply, out, ratio=0.1)
+    assert not r["out_of_core"] and abs(mp.load(out).n_faces() - faces // 10) <= faces // 100
+    out2 = str(tmp_path / "g10b.ply")
+    r = mp.MeshSimplification.simplify_file(ply, out2, ratio=0.1, memory="1M")  # too big for it
+    assert r["out_of_core"] and abs(mp.load(out2).n_faces() - faces // 10) <= faces // 50
+    assert [p for p in os.listdir(tmp_path) if ".tmp-" in p or ".partial-" in p] == []
+    store = str(tmp_path / "g.mps")
+    mp.import_mesh(ply, store, chunk_faces=1000)
+    small = str(tmp_path / "g10.mps")
+    r = mp.MeshSimplification.simplify_file(store, small, ratio=0.1, memory="64M")
+    assert mp.open(store).n_faces() == faces and mp.open(small).n_faces() == r["faces_after"]
+    with pytest.raises(ValueError, match="exists already"):
+        mp.MeshSimplification.simplify_file(store, small, ratio=0.5)
+    with pytest.raises(ValueError, match="both be files or both stores"):
+        mp.MeshSimplification.simplify_file(ply, str(tmp_path / "x.mps"), ratio=0.5)
