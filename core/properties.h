@@ -68,6 +68,10 @@ class BasePropertyArray {
   virtual bool same_value(size_t i, size_t j) const = 0;
   /// Exchange the values (all of them, and the sizes) with `other`, an array of the same type.
   virtual void swap_values(BasePropertyArray& other) = 0;
+  /// Components of a value as floats: 1 for a number, N for an N-vector, 0 for other types.
+  virtual int float_components() const = 0;
+  /// Element `i` as float_components() floats.
+  virtual void to_floats(size_t i, float* out) const = 0;
   virtual std::shared_ptr<BasePropertyArray> clone() const = 0;
   virtual std::shared_ptr<BasePropertyArray> empty_clone() const = 0;
   virtual size_t size() const = 0;
@@ -117,6 +121,23 @@ class PropertyArray : public BasePropertyArray {
   }
   void swap_values(BasePropertyArray& other) override {
     data_.swap(static_cast<PropertyArray<T>&>(other).data_);
+  }
+  int float_components() const override {
+    if constexpr (std::is_arithmetic_v<T>)
+      return 1;
+    else if constexpr (std::is_base_of_v<Eigen::MatrixBase<T>, T>)
+      return int(T::SizeAtCompileTime);
+    else
+      return 0;
+  }
+  void to_floats(size_t i, float* out) const override {
+    if constexpr (std::is_arithmetic_v<T>) {
+      out[0] = float(data_[i]);
+    } else if constexpr (std::is_base_of_v<Eigen::MatrixBase<T>, T>) {
+      for (int k = 0; k < int(T::SizeAtCompileTime); ++k) out[k] = float(data_[i][k]);
+    } else {
+      (void)i, (void)out;
+    }
   }
   std::shared_ptr<BasePropertyArray> clone() const override {
     auto c = std::make_shared<PropertyArray<T>>(name(), default_);

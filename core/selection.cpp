@@ -25,9 +25,10 @@ uint64_t tail_mask(uint64_t n) {
 }
 
 // The word kernels run over whole dense chunks. Without -mpopcnt, GCC turns popcount into a
-// library call; on x86-64 Linux each kernel is also compiled for POPCNT and picked at load time.
+// library call; on x86-64 Linux each kernel is also compiled for POPCNT and picked at load time
+// (not under ThreadSanitizer: the resolvers run during relocation, before its runtime is up).
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && \
-    !defined(__POPCNT__)
+    !defined(__POPCNT__) && !defined(__SANITIZE_THREAD__)
 #define MESHPIPE_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
 #else
 #define MESHPIPE_POPCNT_CLONES

@@ -233,6 +233,53 @@ std::vector<uint8_t> soup_locks(const Soup& s, const std::vector<uint8_t>& per_v
   return out;
 }
 
+/// Whether property `a` is one of the attributes the cost weighs (SimplifyOptions).
+bool weighed(const BasePropertyArray& a, const SimplifyOptions& o) {
+  if (a.float_components() == 0 || a.type() == PropertyType::Int || a.type() == PropertyType::Other)
+    return false;
+  return o.attributes.empty() ||
+         std::find(o.attributes.begin(), o.attributes.end(), a.name()) != o.attributes.end();
+}
+
+/// The attributes the cost weighs, per soup vertex (SimplifyOptions::attribute_weight): the
+/// weighed vertex properties of its vertex, then the weighed corner properties of its wedge
+/// (zeros for a vertex no face uses). Empty with `dim` 0 when there is nothing to weigh.
+std::vector<float> soup_attributes(const HalfedgeMesh& m, const Soup& s, const SimplifyOptions& o,
+                                   uint32_t& dim) {
+  dim = 0;
+  std::vector<float> out;
+  if (!(o.attribute_weight > 0)) return out;
+  std::vector<const BasePropertyArray*> vp, hp;
+  for (const BasePropertyArray* a : user_arrays(m.vertex_property_container()))
+    if (weighed(*a, o)) vp.push_back(a), dim += a->float_components();
+  for (const BasePropertyArray* a : user_arrays(m.halfedge_property_container()))
+    if (weighed(*a, o)) hp.push_back(a), dim += a->float_components();
+  if (dim == 0) return out;
+  out.assign(size_t(dim) * s.points.size(), 0.0f);
+  for (uint32_t w = 0; w < s.points.size(); ++w) {
+    float* x = out.data() + size_t(dim) * w;
+    for (const BasePropertyArray* a : vp) {
+      a->to_floats(s.mesh_vertex(w), x);
+      x += a->float_components();
+    }
+    const uint32_t c = s.corner_of.empty() ? ~0u : s.corner_of[w];
+    for (const BasePropertyArray* a : hp) {
+      if (c != ~0u) a->to_floats(c, x);
+      x += a->float_components();
+    }
+  }
+  return out;
+}
+
+/// Points `L` at the attributes the cost weighs (kept alive by the caller).
+void weigh(qem::Limits& L, const std::vector<float>& attributes, uint32_t dim,
+           const SimplifyOptions& o) {
+  if (attributes.empty()) return;
+  L.attributes = attributes.data();
+  L.attribute_dim = dim;
+  L.attribute_weight = o.attribute_weight;
+}
+
 /// The input points for the engine's fitting: the mesh's own positions when the soup's points
 /// are them (no wedges), else none (the engine keeps a copy).
 qem::InputPoints input_points(const Soup& s, const HalfedgeMesh& m) {
@@ -448,6 +495,9 @@ SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
   }
   locked = soup_locks(s, locked);
   qem::Limits L = limits_of(opt);
+  uint32_t attribute_dim = 0;
+  const std::vector<float> attributes = soup_attributes(mesh, s, opt, attribute_dim);
+  weigh(L, attributes, attribute_dim, opt);
   // (the faces as the user sees them: a polygon counts once, though the engine fans it)
   const Target want = target_of(opt, mesh.n_faces(), mesh.n_vertices());
   const uint64_t unreferenced =
@@ -544,6 +594,9 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
   aim(L, target, target.vertices && opt.keep_unreferenced ? unreferenced_vertices(ch.mesh) : 0);
   L.max_error = max_error;
   if (!apply) L.fit_iterations = 0;  // an error curve only
+  uint32_t attribute_dim = 0;
+  const std::vector<float> attributes = soup_attributes(ch.mesh, s, opt, attribute_dim);
+  weigh(L, attributes, attribute_dim, opt);
   const qem::InputPoints input = input_points(s, ch.mesh);
   qem::Output out = replay ? qem::replay(s.points, s.tris, locked, L, *replay, input)
                            : qem::simplify(s.points, s.tris, locked, L, record, {}, input);
@@ -868,6 +921,27 @@ Chunk simplify_merged(const std::vector<const Chunk*>& ms, uint32_t id, const Si
       opt.keep_unreferenced ? uint64_t(std::count(isolated.begin(), isolated.end(), uint8_t(1)))
                             : 0);
   L.lock_boundary = opt.lock_boundary;
+  // the weighed attributes: the members' vertex values (this path has no corner values)
+  uint32_t attribute_dim = 0;
+  std::vector<float> attributes;
+  if (opt.attribute_weight > 0) {
+    std::vector<const BasePropertyArray*> first;
+    for (const BasePropertyArray* a : user_arrays(ms[0]->mesh.vertex_property_container()))
+      if (weighed(*a, opt) && a->name() != kLockProperty)
+        first.push_back(a), attribute_dim += a->float_components();
+    if (attribute_dim > 0) {
+      attributes.assign(size_t(attribute_dim) * vsrc.size(), 0.0f);
+      for (size_t i = 0; i < vsrc.size(); ++i) {
+        float* x = attributes.data() + size_t(attribute_dim) * i;
+        const PropertyContainer& pc = ms[vsrc[i].first]->mesh.vertex_property_container();
+        for (const BasePropertyArray* a : first) {
+          if (auto b = pc.find(a->name())) b->to_floats(vsrc[i].second, x);
+          x += a->float_components();
+        }
+      }
+    }
+  }
+  weigh(L, attributes, attribute_dim, opt);
   qem::Output o = qem::simplify(s.points, s.tris, locked, L, false);
   res.collapses += o.collapses;
   res.max_error = std::max(res.max_error, o.max_error);

@@ -36,6 +36,17 @@ struct SimplifyOptions {
                             ///< are (polygons count once), in (0, 1]
   /// Keep the vertices no face uses (a scan's stray points) instead of removing them.
   bool keep_unreferenced = false;
+  /// Weigh attributes in the cost (0 = off), as meshoptimizer's simplifyWithAttributes does:
+  /// a collapse whose two vertices' attributes differ by d (the Euclidean distance of their
+  /// values) costs as much more as a distance of attribute_weight * d, in units of the
+  /// mesh's size, from the surface would; so detail in colours, normals or texture
+  /// coordinates is kept where it varies. The attributes are the float, double and vector
+  /// vertex properties and corner (halfedge) properties named in `attributes` (all of them
+  /// if empty; int properties, such as labels, never). Placement and max_error stay
+  /// geometric. Values of about 0.1-1 for colours and normals, less for coordinates that
+  /// span the mesh.
+  double attribute_weight = 0;
+  std::vector<std::string> attributes;
   double max_error = 0;         ///< stop before a collapse whose error (a distance, see result)
                                 ///< exceeds this; 0 = no limit
   double aspect_ratio = 0;      ///< reject collapses creating a triangle of aspect ratio above

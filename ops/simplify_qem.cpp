@@ -270,7 +270,7 @@ class Engine {
   Engine(std::vector<Vec3>& P, std::vector<std::array<uint32_t, 3>>& T,
          const std::vector<uint8_t>& locked, const Limits& L, InputPoints input,
          const uint32_t* input_map = nullptr, const Frame& frame = {})
-      : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()), frame_(frame) {
+      : P_(P), T_(T), L_(L), nv_(P.size()), nt_(T.size()), frame_(frame), attr_map_(input_map) {
     // (fresh arrays, first written by both cores: see parallel_fill)
     const size_t nl = locked.size();
     parallel_fill(locked_, nv_, [&](size_t i) { return i < nl ? locked[i] : uint8_t(0); });
@@ -1285,7 +1285,20 @@ class Engine {
     }
     if (!std::isfinite(best.cost)) return false;
     best.error = q.w > 0 ? std::sqrt(std::max(0.0, best_q) / q.w) : 0.0;
+    if (L_.attributes && L_.attribute_weight > 0) {  // (the same for every placement)
+      const float* x = attribute(a);
+      const float* y = attribute(b);
+      double d2 = 0;
+      for (uint32_t i = 0; i < L_.attribute_dim; ++i) d2 += double(x[i] - y[i]) * (x[i] - y[i]);
+      const double pen = L_.attribute_weight * L_.attribute_weight * d2 * q.w;
+      if (std::isfinite(pen)) best.cost += L_.volume_cost ? k * pen : pen;
+    }
     return true;
+  }
+
+  /// The caller's attributes of engine vertex `v` (Limits::attributes).
+  const float* attribute(uint32_t v) const {
+    return L_.attributes + size_t(L_.attribute_dim) * (attr_map_ ? attr_map_[v] : v);
   }
 
   /// The volume terms of a's live triangles, summed: the first part of volume_quadric(a, ...).
@@ -1565,7 +1578,8 @@ class Engine {
   Vec3 orig(uint32_t x) const {
     return (orig_[orig_map_ ? orig_map_[x] : x] - frame_.origin) * frame_.scale;
   }
-  Frame frame_;  // of orig_
+  Frame frame_;                         // of orig_
+  const uint32_t* attr_map_ = nullptr;  // the caller's index of each vertex (or none)
   HugeVector<Vec3> orig_copy_;
   std::vector<uint8_t> used0_;  // vertices used by a triangle at the start (fitting)
   std::vector<std::pair<uint64_t, uint32_t>> boundary_edges_;

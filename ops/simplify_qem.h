@@ -38,6 +38,14 @@ struct Limits {
   bool lock_boundary = false;   ///< lock the vertices on boundary edges (found by the engine)
   bool volume_cost = false;     ///< cost and place by the memoryless volume objective (else
                                 ///< by the input's quadrics alone)
+  /// Per-vertex attributes weighed in the cost, `attribute_dim` floats a vertex in the
+  /// caller's numbering (null or attribute_weight 0: none): a collapse whose two vertices'
+  /// attributes differ by d (Euclidean) costs as much more as a distance of
+  /// attribute_weight * d, in units of the mesh's size, from the faces it stands for would.
+  /// The placement and the reported error stay geometric.
+  const float* attributes = nullptr;
+  uint32_t attribute_dim = 0;
+  double attribute_weight = 0;
 };
 
 /// The error curve of a run: after each collapse, the largest error so far and the faces left.

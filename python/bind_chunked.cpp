@@ -1279,11 +1279,13 @@ void bind_simplification(py::module_& m) {
       [](py::object mesh, py::object selection, uint64_t n_vertices, double aspect_ratio,
          double edge_length, unsigned max_valence, double normal_deviation, double hausdorff_error,
          uint64_t n_faces, double ratio, double max_error, bool lock_boundary,
-         unsigned fit_iterations, const std::string& cost, bool keep_levels,
-         bool keep_unreferenced) {
+         unsigned fit_iterations, const std::string& cost, bool keep_levels, bool keep_unreferenced,
+         double attribute_weight, std::vector<std::string> attributes) {
         SimplifyOptions o;
         o.keep_levels = keep_levels;
         o.keep_unreferenced = keep_unreferenced;
+        o.attribute_weight = attribute_weight;
+        o.attributes = std::move(attributes);
         o.n_vertices = n_vertices;
         o.aspect_ratio = aspect_ratio;
         o.edge_length = edge_length;
@@ -1333,11 +1335,13 @@ void bind_simplification(py::module_& m) {
       py::arg("normal_deviation") = 0.0, py::arg("hausdorff_error") = 0.0, py::arg("n_faces") = 0,
       py::arg("ratio") = 0.0, py::arg("max_error") = 0.0, py::arg("lock_boundary") = false,
       py::arg("fit_iterations") = 2, py::arg("cost") = "volume", py::arg("keep_levels") = false,
-      py::arg("keep_unreferenced") = false,
+      py::arg("keep_unreferenced") = false, py::arg("attribute_weight") = 0.0,
+      py::arg("attributes") = std::vector<std::string>{},
       "simplify(mesh, selection=None, n_vertices=0, aspect_ratio=0, edge_length=0,\n"
       "         max_valence=0, normal_deviation=0, hausdorff_error=0, n_faces=0, ratio=0,\n"
       "         max_error=0, lock_boundary=False, fit_iterations=2, cost='volume',\n"
-      "         keep_levels=False, keep_unreferenced=False)\n"
+      "         keep_levels=False, keep_unreferenced=False, attribute_weight=0,\n"
+      "         attributes=[])\n"
       "Simplify in place (a Mesh or a ChunkedMesh; commit() a store to keep it). Only the\n"
       "vertices of `selection` may move or go (None: all). Target: n_faces, n_vertices or\n"
       "ratio (default half the faces); max_error stops earlier. Faces count as they are (a\n"
@@ -1352,6 +1356,10 @@ void bind_simplification(py::module_& m) {
       "vertices to fit the input surface at the end (0 = off; not with the guards).\n"
       "cost: 'volume' (Lindstrom-Turk's memoryless volume cost with a share of the input's\n"
       "quadrics: the lowest mean error) or 'quadric' (Garland-Heckbert alone: faster).\n"
+      "attribute_weight > 0 weighs attributes in the cost (as meshoptimizer's\n"
+      "simplifyWithAttributes): a collapse whose vertices' values differ by d costs as much\n"
+      "more as a distance of attribute_weight * d (in units of the mesh's size) would; the\n"
+      "float and vector vertex and corner properties named in `attributes` (all if empty).\n"
       "keep_levels (stores): keep the input and every pass as levels of detail in the store\n"
       "(ChunkedMesh.lod_levels(), lod_chunk()).\n"
       "Returns faces/vertices before and after, target_faces / target_vertices and\n"

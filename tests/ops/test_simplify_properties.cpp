@@ -236,3 +236,87 @@ TEST(SimplifyProperties, VerticesNoFaceUsesAreRemovedUnlessKept) {
   fs::remove_all(store);
   fs::remove(ply);
 }
+
+namespace {
+
+/// Mean |c(original vertex) - c interpolated on `s` at its place| over the vertices of the
+/// flat grid `m` (z = 0), with c the vertex property "c".
+double field_error(const HalfedgeMesh& m, const HalfedgeMesh& s) {
+  auto cm = m.get_vertex_property<float>("c"), cs = s.get_vertex_property<float>("c");
+  std::vector<std::array<Vertex, 3>> tris;
+  for (Face f : s.faces()) {
+    std::array<Vertex, 3> t;
+    int k = 0;
+    for (Vertex v : s.vertices(f)) t[k++] = v;
+    tris.push_back(t);
+  }
+  double sum = 0;
+  for (Vertex v : m.vertices()) {
+    const Vec3 p = m.position(v);
+    double best = 1e9, value = 0;
+    for (const auto& t : tris) {
+      const Vec3 a = s.position(t[0]), b = s.position(t[1]), c = s.position(t[2]);
+      const double d = (b.x() - a.x()) * (c.y() - a.y()) - (b.y() - a.y()) * (c.x() - a.x());
+      if (d == 0) continue;
+      const double l1 = ((p.x() - a.x()) * (c.y() - a.y()) - (p.y() - a.y()) * (c.x() - a.x())) / d;
+      const double l2 = ((b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x())) / d;
+      const double l0 = 1 - l1 - l2, out = -std::min({l0, l1, l2});
+      if (out < best) {
+        best = out;
+        value = l0 * cs[t[0]] + l1 * cs[t[1]] + l2 * cs[t[2]];
+      }
+    }
+    sum += std::abs(value - cm[v]);
+  }
+  return sum / double(m.n_vertices());
+}
+
+}  // namespace
+
+TEST(SimplifyProperties, AWeighedAttributeKeepsItsDetail) {
+  // A flat grid (every collapse costs nothing in space) carrying a colour-like value with a
+  // step at x = 0.3 and a ramp beyond x = 0.7: weighed, the simplification keeps the step.
+  const int n = 40;
+  HalfedgeMesh m;
+  auto c = m.add_vertex_property<float>("c");
+  auto label = m.add_vertex_property<int32_t>("label");  // (an int: never weighed)
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) {
+      const double x = double(i) / n;
+      const Vertex v = m.add_vertex(Vec3(x, double(j) / n, 0));
+      c[v] = float(x < 0.3 ? 0.0 : x < 0.7 ? 1.0 : 1.0 + 4 * (x - 0.7));
+      label[v] = i * 1000;
+    }
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const auto V = [&](int a, int b) { return Vertex(0, uint32_t(b * (n + 1) + a)); };
+      m.add_triangle(V(i, j), V(i + 1, j), V(i + 1, j + 1));
+      m.add_triangle(V(i, j), V(i + 1, j + 1), V(i, j + 1));
+    }
+  double plain = 0, weighed = 0;
+  for (double w : {0.0, 1.0}) {
+    HalfedgeMesh s = m;
+    SimplifyOptions o;
+    o.ratio = 0.08;
+    o.attribute_weight = w;
+    const SimplifyResult r = simplify(s, nullptr, o);
+    EXPECT_TRUE(r.target_met());
+    EXPECT_TRUE(s.check_topology().ok());
+    (w > 0 ? weighed : plain) = field_error(m, s);
+  }
+  EXPECT_LT(weighed, 0.5 * plain) << "weighed " << weighed << ", plain " << plain;
+  // naming the attribute does the same; naming another leaves it unweighed
+  for (const char* name : {"c", "other"}) {
+    HalfedgeMesh s = m;
+    SimplifyOptions o;
+    o.ratio = 0.08;
+    o.attribute_weight = 1.0;
+    o.attributes = {name};
+    simplify(s, nullptr, o);
+    const double e = field_error(m, s);
+    if (std::string(name) == "c")
+      EXPECT_NEAR(e, weighed, 1e-12);
+    else
+      EXPECT_NEAR(e, plain, 1e-12);
+  }
+}
