@@ -46,14 +46,18 @@ sanitize: setup
 	cd build-sanitize && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  ctest --output-on-failure -j $(JOBS)
 
-# The C++ tests under ThreadSanitizer (build-tsan/); tests/tsan.supp names what is not ours.
+# The C++ tests under ThreadSanitizer (build-tsan/), against Debian's oneTBB rebuilt with TSan
+# from its source package (tools/tsan_tbb.sh; the installed library hides its synchronization
+# from TSan; tests/tsan.supp names the other libraries). Any report fails the run.
 tsan: setup
+	bash tools/tsan_tbb.sh build-tsan
 	cmake -S . -B build-tsan -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 	  -DMESHPIPE_TSAN=ON -DMESHPIPE_PYTHON=OFF -DMESHPIPE_BENCH=OFF \
 	  -DMESHPIPE_WERROR=$(WERROR) $(CMAKE_ARGS)
 	cmake --build build-tsan -j $(JOBS)
-	cd build-tsan && TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 \
-	  suppressions=$(CURDIR)/tests/tsan.supp" ctest --output-on-failure -j $(JOBS)
+	cd build-tsan && LD_LIBRARY_PATH=$(CURDIR)/build-tsan/tbb-tsan/lib \
+	  TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1 \
+	  suppressions=$(CURDIR)/tests/tsan.supp" ctest --output-on-failure -j $(JOBS) --timeout 1200
 
 # The parsers under libFuzzer (tests/fuzz), built with clang-14, ASan and UBSan in build-fuzz/:
 # each harness runs FUZZ_SECONDS on its corpus; a crash, sanitizer report, leak, hang or huge

@@ -26,6 +26,7 @@ PACKAGES=(
   python3-tqdm        # progress bars in the Python API
   libgtest-dev        # C++ tests
   libbenchmark-dev    # C++ benchmarks
+  dpkg-dev            # unpacks Debian's oneTBB source for `make tsan` (tools/tsan_tbb.sh)
   clang-14            # builds the fuzz harnesses (make fuzz)
   libfuzzer-14-dev    # libFuzzer, the engine of the fuzz harnesses
 )

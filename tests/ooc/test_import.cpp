@@ -283,6 +283,9 @@ TEST(Import, PeakMemoryFollowsTheBudget) {
 #if defined(__SANITIZE_ADDRESS__)
   GTEST_SKIP() << "under AddressSanitizer RSS holds its shadow memory and freed-block quarantine";
 #endif
+#if defined(__SANITIZE_THREAD__)
+  GTEST_SKIP() << "under ThreadSanitizer RSS holds its shadow memory and its history";
+#endif
   const std::string in = synth_file(2000000, true, 3, "synth2M.ply");
   const std::string store = tmp("budget.mps");
   const std::string out = tmp("budget_out.ply");
