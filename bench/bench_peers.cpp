@@ -1,6 +1,6 @@
 // The simplifiers of other libraries measured with our own ruler: CGAL 5.5's edge_collapse
 // (Surface_mesh_simplification) with the Garland-Heckbert plane quadrics and with its default
-// Lindstrom-Turk cost and placement, and OpenMesh 9's Decimater with ModQuadricT, on the
+// Lindstrom-Turk cost and placement, on the
 // inputs of bench_simplify (the bunny and synthetic scans) at 10% and 1% of the faces. Time of
 // the simplification alone (the policies or the decimater set up and run; not the conversions
 // to and from each library's mesh, nor its garbage collection), faces reached and the
@@ -18,8 +18,7 @@
 //                                  a random order. Arguments starting with "--" are ignored
 //                                  (bench/run.sh gives every bench_* Google Benchmark's flags).
 //
-// Built only where CGAL or OpenMesh is installed (libcgal-dev, libopenmesh-dev); a peer whose
-// library is missing is left out (MESHPIPE_HAVE_CGAL, MESHPIPE_HAVE_OPENMESH).
+// CGAL is header-only (libcgal-dev, installed by tools/setup.sh), so it is built everywhere.
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -32,18 +31,10 @@
 #include "ooc/mesh_io.h"
 #include "ops/compare.h"
 
-#ifdef MESHPIPE_HAVE_CGAL
 #include <CGAL/Simple_cartesian.h>
 #include <CGAL/Surface_mesh.h>
 #include <CGAL/Surface_mesh_simplification/Policies/Edge_collapse/GarlandHeckbert_plane_policies.h>
 #include <CGAL/Surface_mesh_simplification/edge_collapse.h>
-#endif
-
-#ifdef MESHPIPE_HAVE_OPENMESH
-#include <OpenMesh/Core/Mesh/TriMesh_ArrayKernelT.hh>
-#include <OpenMesh/Tools/Decimater/DecimaterT.hh>
-#include <OpenMesh/Tools/Decimater/ModQuadricT.hh>
-#endif
 
 using namespace meshpipe;
 using bench::median;
@@ -92,7 +83,6 @@ void drop_unused_vertices(Triangles& t) {
   t.points.swap(kept);
 }
 
-#ifdef MESHPIPE_HAVE_CGAL
 namespace SMS = CGAL::Surface_mesh_simplification;
 using Kernel = CGAL::Simple_cartesian<double>;
 using CgalMesh = CGAL::Surface_mesh<Kernel::Point_3>;
@@ -168,51 +158,6 @@ PeerOutput cgal_lt(const Triangles& in, uint64_t target) {
   out.result = from_cgal(m);
   return out;
 }
-#endif  // MESHPIPE_HAVE_CGAL
-
-#ifdef MESHPIPE_HAVE_OPENMESH
-/// Points in double, as ours and CGAL's.
-struct OmTraits : public OpenMesh::DefaultTraits {
-  typedef OpenMesh::Vec3d Point;
-  typedef OpenMesh::Vec3d Normal;
-};
-using OmMesh = OpenMesh::TriMesh_ArrayKernelT<OmTraits>;
-
-/// OpenMesh 9 Decimater with ModQuadricT alone (no error bound): halfedge collapses, the
-/// surviving vertex kept where it is (OpenMesh places no optimal point).
-PeerOutput openmesh_quadric(const Triangles& in, uint64_t target) {
-  PeerOutput out;
-  OmMesh m;
-  m.reserve(in.points.size(), in.indices.size() / 2, in.indices.size() / 3);
-  std::vector<OmMesh::VertexHandle> v;
-  v.reserve(in.points.size());
-  for (const Vec3& p : in.points) v.push_back(m.add_vertex(OmMesh::Point(p.x(), p.y(), p.z())));
-  for (size_t i = 0; i < in.indices.size(); i += 3) {
-    const OmMesh::FaceHandle f =
-        m.add_face(v[in.indices[i]], v[in.indices[i + 1]], v[in.indices[i + 2]]);
-    if (!f.is_valid()) ++out.rejected;
-  }
-  const double t = now();
-  OpenMesh::Decimater::DecimaterT<OmMesh> decimater(m);
-  OpenMesh::Decimater::ModQuadricT<OmMesh>::Handle quadric;
-  decimater.add(quadric);
-  decimater.module(quadric).unset_max_err();
-  decimater.initialize();
-  decimater.decimate_to_faces(0, target);
-  out.seconds = now() - t;
-  m.garbage_collection();
-  out.result.points.reserve(m.n_vertices());
-  for (OmMesh::VertexHandle vh : m.vertices()) {
-    const OmMesh::Point& p = m.point(vh);
-    out.result.points.emplace_back(p[0], p[1], p[2]);
-  }
-  out.result.indices.reserve(3 * m.n_faces());
-  for (OmMesh::FaceHandle fh : m.faces())
-    for (OmMesh::VertexHandle vh : m.fv_range(fh)) out.result.indices.push_back(uint32_t(vh.idx()));
-  drop_unused_vertices(out.result);
-  return out;
-}
-#endif  // MESHPIPE_HAVE_OPENMESH
 
 struct Peer {
   const char* name;
@@ -223,13 +168,8 @@ struct Peer {
 
 int main(int argc, char** argv) {
   std::vector<Peer> peers;
-#ifdef MESHPIPE_HAVE_CGAL
   peers.push_back({"CGAL 5.5 GH", cgal_gh});
   peers.push_back({"CGAL 5.5 LT", cgal_lt});
-#endif
-#ifdef MESHPIPE_HAVE_OPENMESH
-  peers.push_back({"OpenMesh 9 quadric", openmesh_quadric});
-#endif
   std::vector<std::string> sizes;
   for (int i = 1; i < argc; ++i)  // bench/run.sh passes Google Benchmark's flags: ignored
     if (std::string(argv[i]).rfind("--", 0) != 0) sizes.push_back(argv[i]);
@@ -245,7 +185,7 @@ int main(int argc, char** argv) {
     const ChunkedMesh orig_view = ChunkedMesh::from_mesh(original);
     const uint64_t F = original.n_faces();
     Triangles input;
-    input.points = original.positions();
+    input.points.assign(original.positions().begin(), original.positions().end());
     input.indices.reserve(3 * F);
     for (Face f : original.faces())
       for (Vertex v : original.vertices(f)) input.indices.push_back(v.idx());

@@ -16,10 +16,8 @@ if [ -n "${MESHPIPE_LARGE_SIZES:-}" ]; then  # (opt-in: 64M faces take about 15 
   echo "== large scans: meshoptimizer in memory against the store path (bench_simplify_large.sh)"
   bash "$(dirname "$0")/bench_simplify_large.sh" "$BUILD" $MESHPIPE_LARGE_SIZES
 fi
-if [ -x "$BUILD/bench/bench_peers" ]; then  # (built only where CGAL or OpenMesh is installed)
-  echo "== CGAL and OpenMesh simplification with the same compare (bench_peers)"
-  "$BUILD/bench/bench_peers" ${MESHPIPE_PEERS_SIZES:-bunny 1M}
-fi
+echo "== CGAL simplification with the same compare (bench_peers)"
+"$BUILD/bench/bench_peers" ${MESHPIPE_PEERS_SIZES:-bunny 1M}
 echo "== selections on a store (bench/bench_select.py)"
 /usr/bin/python3 "$(dirname "$0")/bench_select.py" --faces "${MESHPIPE_SELECT_FACES:-50M}" \
   --build "$BUILD"

@@ -15,6 +15,7 @@ PACKAGES=(
   libtbb-dev          # parallel loops and sorts (core, ooc, ops)
   libembree-dev       # closest-point queries of `meshpipe compare` (ops)
   libmeshoptimizer-dev  # the simplification benchmark compares against meshoptimizer (bench)
+  libcgal-dev         # ... and against CGAL's edge collapse (bench/bench_peers)
   liblz4-dev          # compression of store pages (ooc)
   libxxhash-dev       # checksums of store pages (ooc)
   nlohmann-json3-dev  # the store manifest (ooc)
