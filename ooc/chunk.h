@@ -42,6 +42,16 @@ struct SeamTable {
   std::vector<uint32_t> twin_halfedge;    ///< its face halfedge running the same direction
 
   size_t n_seam_vertices() const { return vertex_local.size(); }
+  /// Append seam vertex `i` of `from` (its global id, owner and copies) as local vertex
+  /// `local`; the caller keeps vertex_local sorted.
+  void append_vertex(uint32_t local, const SeamTable& from, size_t i) {
+    vertex_local.push_back(local);
+    vertex_global.push_back(from.vertex_global[i]);
+    vertex_owner.push_back(from.vertex_owner[i]);
+    copy_chunks.insert(copy_chunks.end(), from.copy_chunks.begin() + from.copy_offsets[i],
+                       from.copy_chunks.begin() + from.copy_offsets[i + 1]);
+    copy_offsets.push_back(static_cast<uint32_t>(copy_chunks.size()));
+  }
   size_t n_border_halfedges() const { return border_halfedge.size(); }
 
   /// Index of local vertex `v` among the seam vertices, or -1.

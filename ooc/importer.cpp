@@ -730,15 +730,7 @@ SeamTable merge_seam_tables(std::vector<SeamTable>& parts) {
   t.vertex_global.reserve(order.size());
   t.vertex_owner.reserve(order.size());
   t.copy_offsets.reserve(order.size() + 1);
-  for (auto& [l, p, i] : order) {
-    const SeamTable& s = parts[p];
-    t.vertex_local.push_back(l);
-    t.vertex_global.push_back(s.vertex_global[i]);
-    t.vertex_owner.push_back(s.vertex_owner[i]);
-    t.copy_chunks.insert(t.copy_chunks.end(), s.copy_chunks.begin() + s.copy_offsets[i],
-                         s.copy_chunks.begin() + s.copy_offsets[i + 1]);
-    t.copy_offsets.push_back(static_cast<uint32_t>(t.copy_chunks.size()));
-  }
+  for (auto& [l, p, i] : order) t.append_vertex(l, parts[p], i);
   for (auto& b : borders) {
     t.border_halfedge.push_back(b[0]);
     t.twin_chunk.push_back(b[1]);

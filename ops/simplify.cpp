@@ -621,13 +621,7 @@ qem::Output simplify_chunk(Chunk& ch, const Selection* movable, const SimplifyOp
     SeamTable now;
     for (size_t i = 0; i < was.n_seam_vertices(); ++i) {
       const uint32_t l = new_of_old[was.vertex_local[i]];
-      if (l == Handle::kInvalidIndex) continue;
-      now.vertex_local.push_back(l);
-      now.vertex_global.push_back(was.vertex_global[i]);
-      now.vertex_owner.push_back(was.vertex_owner[i]);
-      now.copy_chunks.insert(now.copy_chunks.end(), was.copy_chunks.begin() + was.copy_offsets[i],
-                             was.copy_chunks.begin() + was.copy_offsets[i + 1]);
-      now.copy_offsets.push_back(static_cast<uint32_t>(now.copy_chunks.size()));
+      if (l != Handle::kInvalidIndex) now.append_vertex(l, was, i);
     }
     ch.seams = std::move(now);
     ch.mesh = std::move(m);

@@ -1267,6 +1267,23 @@ SimplifyCost cost_of(const std::string& cost) {
   throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
 }
 
+/// The options simplify() and simplify_file() share.
+SimplifyOptions target_options(uint64_t n_vertices, uint64_t n_faces, double ratio,
+                               double max_error, bool lock_boundary, unsigned fit_iterations,
+                               const std::string& cost, bool keep_levels, bool keep_unreferenced) {
+  SimplifyOptions o;
+  o.n_vertices = n_vertices;
+  o.n_faces = n_faces;
+  o.ratio = ratio;
+  o.max_error = max_error;
+  o.lock_boundary = lock_boundary;
+  o.fit_iterations = fit_iterations;
+  o.cost = cost_of(cost);
+  o.keep_levels = keep_levels;
+  o.keep_unreferenced = keep_unreferenced;
+  return o;
+}
+
 void bind_simplification(py::module_& m) {
   struct MeshSimplification {};
   py::class_<MeshSimplification> c(
@@ -1281,23 +1298,15 @@ void bind_simplification(py::module_& m) {
          uint64_t n_faces, double ratio, double max_error, bool lock_boundary,
          unsigned fit_iterations, const std::string& cost, bool keep_levels, bool keep_unreferenced,
          double attribute_weight, std::vector<std::string> attributes) {
-        SimplifyOptions o;
-        o.keep_levels = keep_levels;
-        o.keep_unreferenced = keep_unreferenced;
+        SimplifyOptions o = target_options(n_vertices, n_faces, ratio, max_error, lock_boundary,
+                                           fit_iterations, cost, keep_levels, keep_unreferenced);
         o.attribute_weight = attribute_weight;
         o.attributes = std::move(attributes);
-        o.n_vertices = n_vertices;
         o.aspect_ratio = aspect_ratio;
         o.edge_length = edge_length;
         o.max_valence = max_valence;
         o.normal_deviation = normal_deviation;
         o.hausdorff_error = hausdorff_error;
-        o.n_faces = n_faces;
-        o.ratio = ratio;
-        o.max_error = max_error;
-        o.lock_boundary = lock_boundary;
-        o.fit_iterations = fit_iterations;
-        o.cost = cost_of(cost);
         if (!is_chunked(mesh) && !py::isinstance<HalfedgeMesh>(mesh))
           throw py::type_error("simplify: a Mesh or ChunkedMesh is expected, not " +
                                std::string(py::str(py::type::of(mesh).attr("__name__"))));
@@ -1372,16 +1381,9 @@ void bind_simplification(py::module_& m) {
          const std::string& cost, bool keep_levels, bool keep_unreferenced,
          const std::string& memory, const std::string& tmp) {
         SimplifyFileOptions so;
+        so.simplify = target_options(n_vertices, n_faces, ratio, max_error, lock_boundary,
+                                     fit_iterations, cost, keep_levels, keep_unreferenced);
         SimplifyOptions& o = so.simplify;
-        o.n_vertices = n_vertices;
-        o.n_faces = n_faces;
-        o.ratio = ratio;
-        o.max_error = max_error;
-        o.lock_boundary = lock_boundary;
-        o.fit_iterations = fit_iterations;
-        o.cost = cost_of(cost);
-        o.keep_levels = keep_levels;
-        o.keep_unreferenced = keep_unreferenced;
         so.memory_budget = memory.empty() ? 0 : parse_memory_size(memory);
         so.tmp_dir = tmp;
         PyProgress progress("simplify", true);
