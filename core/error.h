@@ -1,5 +1,6 @@
 // Error types of MeshPipe. Each maps onto one Python exception in the bindings:
-// FormatError -> ValueError, IoError -> OSError, BudgetError -> MemoryError,
+// FormatError (and CorruptError, a damaged store) -> ValueError, IoError -> OSError,
+// BudgetError -> MemoryError,
 // Cancelled -> KeyboardInterrupt, TopologyError -> ValueError, InvalidArgument -> ValueError,
 // OutOfRange -> IndexError, Busy -> ValueError,
 // BufferInUse -> BufferError.
@@ -76,6 +77,32 @@ class BudgetError : public Error {
 class Cancelled : public Error {
  public:
   Cancelled() : Error("operation cancelled") {}
+};
+
+/// A face cannot be added (or an operation done) without breaking the halfedge structure.
+class TopologyError : public Error {
+ public:
+  using Error::Error;
+};
+
+/// A corrupt or unreadable part of a store: names the file, the chunk and the section.
+class CorruptError : public FormatError {
+ public:
+  CorruptError(const std::string& file, uint32_t chunk, const std::string& section,
+               const std::string& what)
+      : FormatError(file, "chunk " + std::to_string(chunk) + " section '" + section + "'", what),
+        chunk_(chunk),
+        section_(section),
+        detail_(what) {}
+  uint32_t chunk() const { return chunk_; }
+  const std::string& section() const { return section_; }
+  /// What is wrong, without file, chunk and section.
+  const std::string& detail() const { return detail_; }
+
+ private:
+  uint32_t chunk_;
+  std::string section_;
+  std::string detail_;
 };
 
 inline std::string line_at(uint64_t line) {

@@ -18,12 +18,6 @@
 
 namespace meshpipe {
 
-/// Thrown when a face cannot be added without breaking the halfedge structure.
-class TopologyError : public Error {
- public:
-  using Error::Error;
-};
-
 template <class H>
 using ElementProperty = Property<H, int32_t>;
 template <class T>

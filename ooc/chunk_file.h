@@ -23,7 +23,7 @@
 #include <string>
 #include <vector>
 
-#include "ooc/store.h"
+#include "core/error.h"
 
 namespace meshpipe {
 

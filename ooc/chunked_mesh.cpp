@@ -165,7 +165,10 @@ uint64_t ChunkedMesh::n_boundary_edges() const {
 std::shared_ptr<const SeamIndex> ChunkedMesh::seam_index() const {
   std::lock_guard<std::mutex> lock(impl_->seam_index_mutex);
   if (!impl_->seam_index) {
-    auto ix = std::make_shared<SeamIndex>(SeamIndex::build(*this));
+    auto ix = std::make_shared<SeamIndex>(SeamIndex::build(
+        static_cast<uint32_t>(n_chunks()),
+        [this](const std::function<void(const Chunk&)>& fn) { for_each_chunk(fn); },
+        impl_->store ? "store" : "mesh"));
     impl_->seam_index = std::move(ix);
   }
   return impl_->seam_index;

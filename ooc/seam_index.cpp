@@ -5,8 +5,7 @@
 #include <tuple>
 
 #include "core/error.h"
-#include "ooc/chunked_mesh.h"
-#include "ooc/store.h"
+#include "ooc/chunk.h"
 
 namespace meshpipe {
 
@@ -42,8 +41,11 @@ size_t SeamIndex::memory_bytes() const {
   return b;
 }
 
-SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
-  const uint32_t L = static_cast<uint32_t>(mesh.n_chunks());
+SeamIndex SeamIndex::build(
+    uint32_t n_chunks,
+    const std::function<void(const std::function<void(const Chunk&)>&)>& for_each_chunk,
+    const std::string& where) {
+  const uint32_t L = n_chunks;
   SeamIndex ix;
   for (auto& s : ix.sizes) s.assign(L, 0);
   ix.foreign_vertices.resize(L);
@@ -63,7 +65,7 @@ SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
     uint32_t halfedge, twin_chunk, twin_halfedge, own_face;
   };
   std::vector<std::vector<Twin>> twins(L);
-  mesh.for_each_chunk([&](const Chunk& ch) {
+  for_each_chunk([&](const Chunk& ch) {
     const uint32_t c = ch.id;
     const HalfedgeMesh& m = ch.mesh;
     if (m.has_garbage())
@@ -90,7 +92,6 @@ SeamIndex SeamIndex::build(const ChunkedMesh& mesh) {
     }
     std::sort(ix.foreign_edges[c].begin(), ix.foreign_edges[c].end());
   });
-  const std::string where = mesh.manifest() ? "store" : "mesh";
   // Vertex groups by global id.
   {
     std::vector<Copy> all;

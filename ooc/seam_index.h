@@ -10,13 +10,15 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <string>
 #include <vector>
 
 #include "core/handles.h"
 
 namespace meshpipe {
 
-class ChunkedMesh;
+struct Chunk;
 
 struct SeamIndex {
   /// Element storage sizes per chunk (the layout of selections), by ElementKind.
@@ -58,10 +60,17 @@ struct SeamIndex {
   /// Bytes held.
   size_t memory_bytes() const;
 
-  /// Gather the index of `mesh` (one pass over its chunks, parallel, within its budget).
+  /// Gather the index of a chunked mesh in one pass over its chunks.
+  /// @param n_chunks        how many chunks it has
+  /// @param for_each_chunk  calls its argument on every chunk (in parallel if it likes:
+  ///                        ChunkedMesh::for_each_chunk, within the mesh's budget)
+  /// @param where           names the mesh in errors ("store", "mesh")
   /// @throws InvalidArgument if an in-memory chunk has deleted elements (garbage-collect
   ///         first); CorruptError if seam tables disagree
-  static SeamIndex build(const ChunkedMesh& mesh);
+  static SeamIndex build(
+      uint32_t n_chunks,
+      const std::function<void(const std::function<void(const Chunk&)>&)>& for_each_chunk,
+      const std::string& where);
 };
 
 }  // namespace meshpipe

@@ -26,26 +26,6 @@
 
 namespace meshpipe {
 
-/// A corrupt or unreadable part of a store: names the file, the chunk and the section.
-class CorruptError : public FormatError {
- public:
-  CorruptError(const std::string& file, uint32_t chunk, const std::string& section,
-               const std::string& what)
-      : FormatError(file, "chunk " + std::to_string(chunk) + " section '" + section + "'", what),
-        chunk_(chunk),
-        section_(section),
-        detail_(what) {}
-  uint32_t chunk() const { return chunk_; }
-  const std::string& section() const { return section_; }
-  /// What is wrong, without file, chunk and section.
-  const std::string& detail() const { return detail_; }
-
- private:
-  uint32_t chunk_;
-  std::string section_;
-  std::string detail_;
-};
-
 class Store {
  public:
   /// Create a new, empty store directory (generation 0, no chunks, nothing committed yet).

@@ -471,6 +471,12 @@ void adopt_result(HalfedgeMesh& mesh, HalfedgeMesh&& result) {
 
 }  // namespace
 
+SimplifyCost parse_simplify_cost(const std::string& name) {
+  if (name == "volume") return SimplifyCost::kVolume;
+  if (name == "quadric") return SimplifyCost::kQuadric;
+  throw InvalidArgument("simplify: the cost is 'volume' or 'quadric', not '" + name + "'");
+}
+
 SimplifyResult simplify(HalfedgeMesh& mesh, const std::vector<uint8_t>* movable,
                         const SimplifyOptions& opt) {
   const auto t0 = Clock::now();

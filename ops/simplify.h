@@ -25,6 +25,10 @@ enum class SimplifyCost {
   kQuadric,
 };
 
+/// The cost called `name`: "volume" or "quadric" (the CLI's --cost, Python's cost=).
+/// @throws InvalidArgument naming the choices for any other name
+SimplifyCost parse_simplify_cost(const std::string& name);
+
 /// Options of simplify(). The target is the first of n_faces, n_vertices, ratio that is set;
 /// with none set, half the faces. Every guard is off at 0 (the paper's defaults).
 struct SimplifyOptions {

@@ -1261,12 +1261,6 @@ void bind_compare(py::module_& m) {
       "'diagonal': of both bounding boxes (the relative unit), 'seconds', 'text': the report}.");
 }
 
-SimplifyCost cost_of(const std::string& cost) {
-  if (cost == "volume") return SimplifyCost::kVolume;
-  if (cost == "quadric") return SimplifyCost::kQuadric;
-  throw py::value_error("simplify: cost must be 'volume' or 'quadric', not '" + cost + "'");
-}
-
 /// The options simplify() and simplify_file() share.
 SimplifyOptions target_options(uint64_t n_vertices, uint64_t n_faces, double ratio,
                                double max_error, bool lock_boundary, unsigned fit_iterations,
@@ -1278,7 +1272,7 @@ SimplifyOptions target_options(uint64_t n_vertices, uint64_t n_faces, double rat
   o.max_error = max_error;
   o.lock_boundary = lock_boundary;
   o.fit_iterations = fit_iterations;
-  o.cost = cost_of(cost);
+  o.cost = parse_simplify_cost(cost);
   o.keep_levels = keep_levels;
   o.keep_unreferenced = keep_unreferenced;
   return o;

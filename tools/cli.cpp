@@ -341,13 +341,11 @@ int cmd_simplify(int argc, char** argv) {
         "simplify: --keep-levels keeps the levels in the output store: IN and OUT must be "
         "stores (import first)");
   if (a.options.count("cost")) {
-    const std::string& c = a.options["cost"];
-    if (c == "volume")
-      o.cost = SimplifyCost::kVolume;
-    else if (c == "quadric")
-      o.cost = SimplifyCost::kQuadric;
-    else
-      throw UsageError("simplify: --cost takes volume or quadric, not '" + c + "'");
+    try {
+      o.cost = parse_simplify_cost(a.options["cost"]);
+    } catch (const InvalidArgument&) {
+      throw UsageError("simplify: --cost takes volume or quadric, not '" + a.options["cost"] + "'");
+    }
   }
   if (a.options.count("fit")) {
     const double f = num("fit");
