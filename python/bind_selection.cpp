@@ -5,15 +5,15 @@
 #include <pybind11/functional.h>
 #include <pybind11/numpy.h>
 
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+
 #include "bind_shared.h"
 #include "ops/components.h"
 #include "ops/delete_elements.h"
 #include "ops/select.h"
 #include "ops/select_convert.h"
-
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
 
 namespace meshpipe::python {
 
