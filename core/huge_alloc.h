@@ -2,10 +2,9 @@
 // of 1 MiB and more are mapped directly (mmap, 2 MiB aligned) and advised as transparent huge
 // pages (MADV_HUGEPAGE), which cuts the page-fault cost of touching fresh memory (the dominant
 // cost of building big arrays on virtual machines), and unmapped when freed, so that they never
-// linger in malloc's arenas. (glibc serves blocks of up to 32 MiB from its arenas once one such
-// block was freed, and chunks of different sizes decoded, rebuilt and evicted one after another
-// left those arenas full of holes: a 16M-face store simplified under 300 MiB peaked at
-// 385-415 MiB with 130 MiB of it free in malloc; on these pages it peaks at 303 MiB, as fast.)
+// linger in malloc's arenas (glibc serves blocks of up to 32 MiB from its arenas once one such
+// block was freed, and arrays of changing sizes allocated and freed one after another leave
+// those arenas full of holes the process keeps: its RSS then goes over the memory in use).
 // Smaller blocks come from malloc as usual. Elements are default-initialized: `resize(n)` or
 // `HugeVector<T>(n)` of plain numbers leaves them unwritten (and fresh pages untouched, for the
 // caller's parallel loop to write first: the first writes of fresh memory are most of the cost

@@ -229,8 +229,7 @@ void ChunkedMesh::regroup(
     raw[c] = std::max<uint64_t>(1, st.manifest().chunks[c].raw_bytes);
   impl_->cache.reset();  // nothing may be cached from the old layout
   // (and its memory handed back before the waves take theirs, and each wave's after it:
-  // freed, it stayed with malloc, and a 200M-face store's simplification peaked at 1056 MiB
-  // for 1 GiB, now 924; a 1M-face store that fits as one chunk takes as long as before)
+  // freed memory stays with malloc otherwise, over the budget)
   malloc_trim(0);
   const int hw = std::max(1u, std::thread::hardware_concurrency());
   for (uint32_t a = 0; a < G;) {

@@ -20,9 +20,8 @@ struct CompareOptions {
   /// Also sample every edge, as Metro does, at the spacing of the area samples (at most a
   /// quarter of `samples` a surface), for the maximum only: the largest distance of a
   /// simplified surface often lies along or next to an edge (a crease, a chord under a curved
-  /// input), which area samples approach slowly (one bunny simplified to 10%: 0.215% of the
-  /// diagonal with 0.7M area samples, 0.230% with 10M; 0.2403% with the edges and the climbs
-  /// below, at 0.1M as at 10M).
+  /// input), which area samples approach slowly: with the edges and the climbs below, the
+  /// largest distance no longer depends on the sample count.
   bool sample_edges = true;
   /// Climb from the largest distances found in each chunk (a local search over their faces),
   /// for the maximum only: a peak of the distance is a point, which samples approach by their

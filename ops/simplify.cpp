@@ -1304,8 +1304,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
   const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
   // Chunks merged beyond the largest at the start take that much more working memory a
-  // thread: the cache gives it up (200M faces to 10% under 1 GiB peaked at 1076 MiB with
-  // chunks of 3.4x the starting size in the last pass; 1008-1079 MiB with this, in two runs).
+  // thread: the cache gives it up, so that the total stays within the budget.
   auto fit_cache_to_chunks = [&] {
     const Manifest* man = mesh.manifest();
     if (!mesh.cache() || !man) return;

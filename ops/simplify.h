@@ -19,7 +19,7 @@ class ChunkedMesh;
 enum class SimplifyCost {
   /// Lindstrom-Turk's memoryless volume cost on the current faces (the volume each face
   /// sweeps), with a small share of the Garland-Heckbert quadric of the input faces to keep
-  /// it from drifting: the lowest mean distance (bunny at 10%: 12% lower than kQuadric).
+  /// it from drifting: the lowest mean distance (bench_simplify compares the two).
   kVolume,
   /// Garland-Heckbert quadrics of the input faces alone: some 30% faster.
   kQuadric,
@@ -122,9 +122,8 @@ struct SimplifyResult {
 
 /// Working memory of simplifying one chunk of a store, per face of the chunk, besides the
 /// chunk in the cache: the engine, its triangle soup and the rebuilt chunk, or a curve run's
-/// copy of the chunk (measured about 280 bytes a face, 37 MiB a thread for chunks of 131k
-/// faces), with room to spare. A caller splitting a budget between the chunk cache and the
-/// threads sizes the threads' part by it.
+/// copy of the chunk, with room to spare over what it takes. A caller splitting a budget
+/// between the chunk cache and the threads sizes the threads' part by it.
 constexpr uint64_t kChunkWorkBytesPerFace = 400;
 
 /// Simplify an in-memory mesh in place. The result is made of triangles: polygons are fanned

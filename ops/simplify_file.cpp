@@ -22,7 +22,7 @@ namespace fs = std::filesystem;
 namespace {
 
 /// Working memory of simplifying a mesh in memory, per face (the loaded mesh, the engine, the
-/// result: about 220 bytes at 1M-16M faces), with room to spare.
+/// result), with room to spare.
 constexpr uint64_t kInMemoryBytesPerFace = 320;
 /// The fewest bytes a face takes in a file whose header gives no count (an OBJ: "f a b c" and
 /// half a "v x y z" line), so that the face count is not underestimated.

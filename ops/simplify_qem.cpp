@@ -158,16 +158,14 @@ struct Cone {
 
 constexpr double kBoundaryWeight = 10.0;
 
-/// Share of the input quadric in the volume cost (see Engine::volume_quadric). Measured on the
-/// bunny at 10% and 1%: 0.01-0.07 give the same mean error, 0.3 and more raise it towards the
-/// quadric cost's; 0 lets the largest error grow.
+/// Share of the input quadric in the volume cost (see Engine::volume_quadric): enough to keep a
+/// long run of memoryless collapses from drifting (at 0 the largest error grows), small enough
+/// to keep the volume cost's lower mean error (large shares bring it to the quadric cost's).
 constexpr double kVolumeMemory = 0.03;
 /// The same for an edge with a vertex on a boundary, where the input quadric holds the
 /// boundary planes that keep an open boundary's shape (the volume a face sweeps says little
-/// about it, and memoryless boundary terms let a noisy border drift). Largest error of the
-/// 1M-face synthetic scan (open, jagged border) at 10% / 1%: 0.106 / 0.236% at 3, 0.056 /
-/// 0.208% at 100, 0.041 / 0.163% at 300 (the quadric cost's: 0.041 / 0.228%); the bunny's at
-/// 1%: 0.89% at 3, 1.06% at 300.
+/// about it, and memoryless boundary terms let a noisy border drift): large, so that a jagged
+/// open border keeps the quadric cost's largest error.
 constexpr double kVolumeMemoryBoundary = 300.0;
 
 /// A monotone-ish priority queue over non-negative costs in logarithmic buckets (1/32 of an
@@ -225,18 +223,13 @@ constexpr uint64_t kGreedyTailFaces = 20000;
 /// Fitting: the weight of a vertex's own quadric against its samples' distances (1 = as much).
 constexpr double kFitQuadric = 1.0;
 /// Fitting: the weight of a vertex's distance to the input's tangent plane at its nearest
-/// sample, against its samples' distances. Bunny, volume cost, the largest distance (compare
-/// with its climbs, 0.3M samples) averaged over 8-12% of the faces / 0.8-1.2%: 0.245 / 0.99%
-/// of the diagonal at 0, 0.239 / 0.79% at 0.3 (the mean 0.0140 / 0.102%, 0.0141 / 0.105%);
-/// 0.1 and 0.6 were worse; 1M-face synthetic scan at 10%: max 0.050 -> 0.041% from 0 to 0.3,
-/// the same mean.
+/// sample, against its samples' distances: the samples see the input's distance from the faces,
+/// not the faces' distance from the input, which peaks at the vertices; this term lowers the
+/// largest distance at about the same mean (bench_simplify measures both).
 constexpr double kFitVertex = 0.3;
 /// Collapses may not fold two faces at the moved vertex onto each other: the cosine of the
-/// angle between their normals must stay above this (-0.9: a turn of 154 degrees). Measured
-/// (volume cost, largest distance): the bunny at 0.8 / 0.9 / 1% 1.41 / 1.98 / 0.91% of the
-/// diagonal without, 0.97 / 0.85 / 0.72% with (such fins were the largest distances), the
-/// same at 2-12%; the 1M-face synthetic scan over 0.4-2% on average 0.188 -> 0.182%, the same
-/// at 3-10%; the mean the same.
+/// angle between their normals must stay above this (-0.9: a turn of 154 degrees). Such fins
+/// make the largest distances of deep simplifications; the mean is not affected.
 constexpr double kFoldCos = -0.9;
 /// Spatial parts of a batched pass, above kPartMinVertices vertices: at least kParts, about one
 /// per kVerticesPerPart vertices (small enough for a part's collapses to stay in cache), at
@@ -747,8 +740,6 @@ class Engine {
       // undo the moves around faces that would flip (or turn by 60 degrees or more), until
       // none does; then apply
       // (each round undoes at least one move for good, so this ends)
-      // (undoing the moves that fold a fan too, as collapse_ok() refuses, raised the bunny's
-      // largest distance at 0.9-12% by up to 17%: not done)
       for (bool any = true; any;) {
         tbb::parallel_for(tbb::blocked_range<size_t>(0, live.size(), 8192),
                           [&](const tbb::blocked_range<size_t>& rg) {
@@ -1602,9 +1593,8 @@ constexpr int kMaxCellBits = 7;
 /// by the cell of a cubic grid each lies in, the cells in Morton (Z) order, the input order
 /// kept within a cell; the triangles by the cell of their first corner. A collapse reads and
 /// writes the data of a few neighbouring vertices: in a spatial order they share cache lines
-/// and pages, in a random one every access is a miss (4M-face scan with its vertices shuffled,
-/// at 10%: 14.8 s -> 5.7 s; in scan-line order 4.4 s, and no faster renumbered). Two counting
-/// sorts, linear in the mesh.
+/// and pages, in a random one every access is a miss (bench_simplify's shuffled scans, `1Ms`,
+/// measure it). Two counting sorts, linear in the mesh.
 class Renumbering {
  public:
   /// Renumber (the caller's vectors are emptied; restore() refills them).
@@ -1761,11 +1751,10 @@ bool worth_renumbering(const std::vector<Vec3>& points,
 /// largest side to [1, 2).
 /// - The centre: the quadrics hold a plane's d^2 (2.5e13 there) and their values at a point
 ///   cancel down to the squared distance (1e-6): in absolute coordinates a collapse's error is
-///   lost in rounding (the bunny, scaled to 15 m and moved to UTM coordinates, came out 2.4x
-///   farther from its input on average).
+///   lost in rounding.
 /// - The scale: the volume cost grows as the sixth power of the size and the queue's buckets
-///   span 2^-220..2^220: a mesh in very small or very large units had every cost in one
-///   bucket, or overflowed (x 1e200: stuck at half the faces; x 1e-200: no collapse at all).
+///   span 2^-220..2^220: a mesh in very small or very large units would have every cost in
+///   one bucket, or overflow.
 ///   A power of two scales every number the engine computes exactly: a mesh of ordinary size
 ///   gives the same result bit for bit.
 /// On the way out the positions, errors and recorded steps are put back in the caller's
