@@ -42,7 +42,7 @@ if(MESHPIPE_FUZZ)
   # report aborts, so that the fuzzer keeps the input.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
                       -fno-omit-frame-pointer)
-  # The readers read 64 bytes at a time (see kBufferSize in ooc/ply_io.cpp).
+  # The readers read 64 bytes at a time (see kBufferSize in ooc/io/ply_io.cpp).
   add_compile_definitions(MESHPIPE_FUZZ_BUFFERS)
   add_link_options(-fsanitize=address,undefined)
 endif()

@@ -14,7 +14,7 @@
 #include <vector>
 
 #include "bench/simplify_bench.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 using namespace meshpipe;
 

@@ -28,7 +28,7 @@
 
 #include "bench/simplify_bench.h"
 #include "ooc/chunked_mesh.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 #include "ops/compare.h"
 
 #include <CGAL/Simple_cartesian.h>

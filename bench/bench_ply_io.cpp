@@ -9,8 +9,8 @@
 #include <string>
 
 #include "core/memory.h"
-#include "ooc/mesh_io.h"
-#include "ooc/ply_io.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/io/ply_io.h"
 #include "tools/synth.h"
 
 using namespace meshpipe;

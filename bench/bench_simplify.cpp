@@ -22,8 +22,8 @@
 
 #include "bench/simplify_bench.h"
 #include "ooc/chunked_mesh.h"
-#include "ooc/importer.h"
-#include "ooc/mesh_io.h"
+#include "ooc/import/importer.h"
+#include "ooc/io/mesh_io.h"
 #include "ops/compare.h"
 #include "ops/simplify.h"
 

@@ -7,7 +7,7 @@
 #include <cmath>
 
 #include "core/mesh_builder.h"
-#include "ooc/chunk_codec.h"
+#include "ooc/store/chunk_codec.h"
 #include "tools/synth.h"
 
 using namespace meshpipe;

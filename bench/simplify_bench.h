@@ -12,8 +12,8 @@
 #include <string>
 #include <vector>
 
-#include "ooc/mesh_io.h"
-#include "ooc/ply_io.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/io/ply_io.h"
 #include "ops/compare.h"
 #include "tools/synth.h"
 

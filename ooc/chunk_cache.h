@@ -12,8 +12,8 @@
 #include <string>
 #include <thread>
 
-#include "ooc/chunk.h"
-#include "ooc/store.h"
+#include "ooc/store/chunk.h"
+#include "ooc/store/store.h"
 
 namespace meshpipe {
 

@@ -11,8 +11,8 @@
 #include <thread>
 #include <unordered_map>
 
-#include "ooc/mesh_io.h"
-#include "ooc/store.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/store/store.h"
 
 namespace meshpipe {
 

@@ -15,9 +15,9 @@
 
 #include "core/halfedge_mesh.h"
 #include "core/selection.h"
-#include "ooc/chunk.h"
+#include "ooc/store/chunk.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/manifest.h"
+#include "ooc/store/manifest.h"
 #include "ooc/seam_index.h"
 
 namespace meshpipe {

@@ -16,7 +16,7 @@
 
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/store.h"
+#include "ooc/store/store.h"
 
 namespace meshpipe {
 

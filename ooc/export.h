@@ -7,7 +7,7 @@
 
 #include "core/mesh_stream.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 namespace meshpipe {
 

@@ -5,7 +5,7 @@
 #include <tuple>
 
 #include "core/error.h"
-#include "ooc/chunk.h"
+#include "ooc/store/chunk.h"
 
 namespace meshpipe {
 

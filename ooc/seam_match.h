@@ -9,7 +9,7 @@
 #include <utility>
 #include <vector>
 
-#include "ooc/chunk.h"
+#include "ooc/store/chunk.h"
 
 namespace meshpipe {
 

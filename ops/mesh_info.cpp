@@ -12,7 +12,7 @@
 #include <unordered_map>
 
 #include "core/memory.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 namespace meshpipe {
 

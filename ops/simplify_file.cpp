@@ -10,10 +10,10 @@
 #include "core/memory.h"
 #include "ooc/chunked_mesh.h"
 #include "ooc/export.h"
-#include "ooc/importer.h"
-#include "ooc/mesh_io.h"
-#include "ooc/publish.h"
-#include "ooc/store.h"
+#include "ooc/import/importer.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/io/publish.h"
+#include "ooc/store/store.h"
 
 namespace meshpipe {
 

@@ -1,7 +1,7 @@
 // Simplification of files and stores by name, within a memory budget for the whole run: what
 // `meshpipe simplify IN OUT` and Python's MeshSimplification.simplify_file do.
 //
-// The output appears only when it is complete (ooc/publish.h): a store is simplified in a
+// The output appears only when it is complete (ooc/io/publish.h): a store is simplified in a
 // partial copy beside OUT and renamed onto OUT after its commit, a file is written under a
 // partial name; a failed, cancelled or killed run leaves no OUT.
 #pragma once

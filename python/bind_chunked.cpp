@@ -11,7 +11,7 @@
 
 #include "ooc/chunk_cache.h"
 #include "ooc/export.h"
-#include "ooc/importer.h"
+#include "ooc/import/importer.h"
 #include "ops/mesh_info.h"
 #include "ops/select.h"
 

@@ -6,7 +6,7 @@
 #include <optional>
 
 #include "bind.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 namespace meshpipe::python {
 

@@ -17,3 +17,8 @@ foreach(part core ooc ops tools)
     gtest_discover_tests(test_${part} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
   endif()
 endforeach()
+
+# Include arrows point down the layers only (tools/check_layers.py lists them).
+find_package(Python3 COMPONENTS Interpreter REQUIRED)
+add_test(NAME include_layers COMMAND ${Python3_EXECUTABLE} ${PROJECT_SOURCE_DIR}/tools/check_layers.py
+         ${PROJECT_SOURCE_DIR})

@@ -1,4 +1,4 @@
-// libFuzzer harness of the chunk file reader and decoder (ooc/chunk_file.h, ooc/chunk_codec.h):
+// libFuzzer harness of the chunk file reader and decoder (ooc/store/chunk_file.h, ooc/store/chunk_codec.h):
 // the input is a whole chunk file. Every byte of a chunk file is under a checksum, so a mutated
 // input mostly stops at the first checksum; the harness decodes the input as it is, then once
 // more with every checksum recomputed (header, sections, directory, footer), which lets the
@@ -7,8 +7,8 @@
 // back to the same file.
 #include <cstring>
 
-#include "ooc/chunk_codec.h"
-#include "ooc/chunk_file.h"
+#include "ooc/store/chunk_codec.h"
+#include "ooc/store/chunk_file.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace meshpipe;
@@ -27,7 +27,7 @@ void put(uint8_t* p, T v) {
 }
 
 /// Recompute the checksums of a chunk file image where its layout allows (layout in
-/// ooc/chunk_file.h); the directory size is made to fit the file.
+/// ooc/store/chunk_file.h); the directory size is made to fit the file.
 void fix_checksums(std::vector<uint8_t>& b) {
   const size_t size = b.size();
   if (size < kChunkHeaderBytes) return;

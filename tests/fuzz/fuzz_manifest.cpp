@@ -1,10 +1,10 @@
-// libFuzzer harness of the manifest parser (ooc/manifest.h): the input is the text of a
+// libFuzzer harness of the manifest parser (ooc/store/manifest.h): the input is the text of a
 // manifest.json, read by manifest_from_json() and, as the metadata section of a chunk file is,
 // by file_metadata_from_json(). What parses must write back and parse again to the same text
 // (the writer and the reader agree on everything they accept).
 #include <optional>
 
-#include "ooc/manifest.h"
+#include "ooc/store/manifest.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace meshpipe;

@@ -1,9 +1,9 @@
-// libFuzzer harness of the OBJ reader (ooc/obj_io.h): the input is the whole file. Each input
+// libFuzzer harness of the OBJ reader (ooc/io/obj_io.h): the input is the whole file. Each input
 // is read twice, strict as load_mesh() does (but in batches of 4096: the reader reserves its
 // batch arrays up front, and 3 MiB of fresh pages per read would make the fuzzer ten times
 // slower) and lenient in batches of 3, each time into a CheckingSink that builds and checks the
 // mesh.
-#include "ooc/obj_io.h"
+#include "ooc/io/obj_io.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace meshpipe;

@@ -1,7 +1,7 @@
-// libFuzzer harness of the PLY reader (ooc/ply_io.h): the input is the whole file. Each input
+// libFuzzer harness of the PLY reader (ooc/io/ply_io.h): the input is the whole file. Each input
 // is read twice, as load_mesh() does (default options) and lenient in batches of 3 (every batch
 // boundary and skipping path), each time into a CheckingSink that builds and checks the mesh.
-#include "ooc/ply_io.h"
+#include "ooc/io/ply_io.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace meshpipe;

@@ -1,7 +1,7 @@
-// libFuzzer harness of the STL reader (ooc/stl_io.h): the input is the whole file (binary or
+// libFuzzer harness of the STL reader (ooc/io/stl_io.h): the input is the whole file (binary or
 // ascii). Each input is read twice, as load_mesh() does (default options: welded) and lenient,
 // unwelded, in batches of 3, each time into a CheckingSink that builds and checks the mesh.
-#include "ooc/stl_io.h"
+#include "ooc/io/stl_io.h"
 #include "tests/fuzz/fuzz_util.h"
 
 using namespace meshpipe;

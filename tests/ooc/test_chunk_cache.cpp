@@ -22,7 +22,7 @@
 #include <vector>
 
 #include "core/error.h"
-#include "ooc/store.h"
+#include "ooc/store/store.h"
 
 namespace meshpipe {
 namespace {

@@ -7,8 +7,8 @@
 #include <fstream>
 #include <sstream>
 
-#include "ooc/convert.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/convert.h"
+#include "ooc/io/mesh_io.h"
 
 using namespace meshpipe;
 

@@ -1,4 +1,4 @@
-// Tests of the OBJ reader and writer (ooc/obj_io.h). Format reference: Wavefront OBJ, Appendix
+// Tests of the OBJ reader and writer (ooc/io/obj_io.h). Format reference: Wavefront OBJ, Appendix
 // B1 of the Advanced Visualizer manual.
 #include <gtest/gtest.h>
 
@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/error.h"
-#include "ooc/obj_io.h"
+#include "ooc/io/obj_io.h"
 #include "ooc/stream_test_util.h"
 
 namespace meshpipe {

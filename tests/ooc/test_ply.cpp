@@ -1,4 +1,4 @@
-// Tests of the PLY reader and writer (ooc/ply_io.h).
+// Tests of the PLY reader and writer (ooc/io/ply_io.h).
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -13,7 +13,7 @@
 
 #include "core/error.h"
 #include "core/mesh_builder.h"
-#include "ooc/ply_io.h"
+#include "ooc/io/ply_io.h"
 #include "ooc/stream_test_util.h"
 
 namespace meshpipe {

@@ -1,4 +1,4 @@
-// Tests of the STL reader and writer (ooc/stl_io.h). Format reference: 3D Systems,
+// Tests of the STL reader and writer (ooc/io/stl_io.h). Format reference: 3D Systems,
 // "StereoLithography Interface Specification", 1988.
 #include <gtest/gtest.h>
 
@@ -13,7 +13,7 @@
 #include <vector>
 
 #include "core/error.h"
-#include "ooc/stl_io.h"
+#include "ooc/io/stl_io.h"
 #include "ooc/stream_test_util.h"
 
 namespace meshpipe {

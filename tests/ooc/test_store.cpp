@@ -17,10 +17,10 @@
 #include <random>
 #include <thread>
 
-#include "ooc/chunk_codec.h"
-#include "ooc/chunk_file.h"
-#include "ooc/manifest.h"
-#include "ooc/store.h"
+#include "ooc/store/chunk_codec.h"
+#include "ooc/store/chunk_file.h"
+#include "ooc/store/manifest.h"
+#include "ooc/store/store.h"
 
 using namespace meshpipe;
 namespace fs = std::filesystem;
@@ -526,7 +526,7 @@ TEST(ChunkCorruption, TruncatedFileIsNamed) {
 }
 
 /// Recompute the directory and footer checksums of a chunk file image whose directory was
-/// edited (layout in ooc/chunk_file.h).
+/// edited (layout in ooc/store/chunk_file.h).
 void rechecksum_directory(std::vector<uint8_t>& b) {
   uint8_t* f = b.data() + b.size() - kChunkFooterBytes;
   uint64_t dir_offset, dir_size;

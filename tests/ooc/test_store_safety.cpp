@@ -14,9 +14,9 @@
 #include <string>
 
 #include "ooc/chunked_mesh.h"
-#include "ooc/importer.h"
-#include "ooc/mesh_io.h"
-#include "ooc/store.h"
+#include "ooc/import/importer.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/store/store.h"
 #include "ops/delete_elements.h"
 #include "ops/select.h"
 

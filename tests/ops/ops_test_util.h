@@ -6,7 +6,7 @@
 #include <filesystem>
 #include <string>
 
-#include "ooc/importer.h"
+#include "ooc/import/importer.h"
 
 namespace meshpipe::test {
 

@@ -12,9 +12,9 @@
 
 #include "core/mesh_builder.h"
 #include "ooc/chunked_mesh.h"
-#include "ooc/importer.h"
-#include "ooc/ply_io.h"
-#include "ooc/store.h"
+#include "ooc/import/importer.h"
+#include "ooc/io/ply_io.h"
+#include "ooc/store/store.h"
 #include "ops/components.h"
 #include "ops/delete_elements.h"
 #include "ops/select.h"

@@ -10,7 +10,7 @@
 
 #include "ooc/chunked_mesh.h"
 #include "ooc/export.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 #include "ops/simplify.h"
 #include "ops_test_util.h"
 

@@ -1,4 +1,4 @@
-#include "ooc/publish.h"
+#include "ooc/io/publish.h"
 
 #include <fcntl.h>
 #include <signal.h>

@@ -29,7 +29,7 @@
 // chunk in chunk order; splitting the matching into ranges of global ids gives the tables one
 // matching gives (a seam vertex and a border are matched within one range, and each chunk's
 // parts are merged in local index order).
-#include "ooc/importer.h"
+#include "ooc/import/importer.h"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -57,12 +57,12 @@
 #include "core/memory.h"
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/chunk_codec.h"
-#include "ooc/mesh_io.h"
-#include "ooc/paged_file.h"
-#include "ooc/publish.h"
+#include "ooc/store/chunk_codec.h"
+#include "ooc/io/mesh_io.h"
+#include "ooc/io/paged_file.h"
+#include "ooc/io/publish.h"
 #include "ooc/seam_match.h"
-#include "ooc/store.h"
+#include "ooc/store/store.h"
 
 namespace fs = std::filesystem;
 

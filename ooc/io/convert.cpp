@@ -1,4 +1,4 @@
-#include "ooc/convert.h"
+#include "ooc/io/convert.h"
 
 #include <chrono>
 

@@ -1,5 +1,5 @@
 // Chunk <-> chunk file sections (list of sections in chunk_codec.h).
-#include "ooc/chunk_codec.h"
+#include "ooc/store/chunk_codec.h"
 
 #include <cstring>
 

@@ -1,5 +1,5 @@
 // The on-disk store: directory layout, atomic durable writes, generations.
-#include "ooc/store.h"
+#include "ooc/store/store.h"
 
 #include <dirent.h>
 #include <fcntl.h>
@@ -16,8 +16,8 @@
 #include <filesystem>
 #include <set>
 
-#include "ooc/chunk_codec.h"
-#include "ooc/store_io.h"
+#include "ooc/store/chunk_codec.h"
+#include "ooc/store/store_io.h"
 
 namespace meshpipe {
 

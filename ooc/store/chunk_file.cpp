@@ -9,7 +9,7 @@
 // - Zigzag coding of signed differences as in Protocol Buffers' sint encoding
 //   ((d << 1) ^ (d >> 63)); byte shuffle as in Blosc's shuffle filter. Both are reimplemented
 //   here from their descriptions.
-#include "ooc/chunk_file.h"
+#include "ooc/store/chunk_file.h"
 
 #include <lz4.h>
 #include <xxhash.h>

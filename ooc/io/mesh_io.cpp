@@ -1,4 +1,4 @@
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -8,10 +8,10 @@
 #include <cerrno>
 #include <cstring>
 
-#include "ooc/obj_io.h"
-#include "ooc/ply_io.h"
-#include "ooc/publish.h"
-#include "ooc/stl_io.h"
+#include "ooc/io/obj_io.h"
+#include "ooc/io/ply_io.h"
+#include "ooc/io/publish.h"
+#include "ooc/io/stl_io.h"
 
 namespace meshpipe {
 

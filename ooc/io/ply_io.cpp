@@ -3,7 +3,7 @@
 // Reading goes through one large buffer filled with fread (4 MiB at a time); binary values are
 // decoded with memcpy (+ byte swap) and ascii values with std::from_chars. Fixed-size vertex
 // records and the common face layout (uchar count, int/uint indices) have fast loops.
-#include "ooc/ply_io.h"
+#include "ooc/io/ply_io.h"
 
 #include <algorithm>
 #include <cerrno>

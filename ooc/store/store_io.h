@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "ooc/manifest.h"
+#include "ooc/store/manifest.h"
 
 namespace meshpipe {
 namespace store_io {

@@ -21,8 +21,8 @@
 #include <string>
 #include <vector>
 
-#include "ooc/chunk.h"
-#include "ooc/manifest.h"
+#include "ooc/store/chunk.h"
+#include "ooc/store/manifest.h"
 
 namespace meshpipe {
 

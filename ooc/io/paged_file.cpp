@@ -1,4 +1,4 @@
-#include "ooc/paged_file.h"
+#include "ooc/io/paged_file.h"
 
 #include <fcntl.h>
 #include <unistd.h>

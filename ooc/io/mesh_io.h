@@ -48,7 +48,7 @@ struct WriteOptions {
 
 /// A sink writing the file at `path` in the format of its extension. The file is written under
 /// a partial name beside `path` and appears under `path` only when end() has written all of it
-/// (see ooc/publish.h): a failed, cancelled or killed write never leaves a truncated `path`.
+/// (see ooc/io/publish.h): a failed, cancelled or killed write never leaves a truncated `path`.
 std::unique_ptr<MeshSink> make_writer(const std::string& path, const WriteOptions& options = {});
 
 /// Write `mesh` to `path` (format from the extension), every attribute the format can hold.

@@ -25,9 +25,9 @@
 #include <string>
 #include <vector>
 
-#include "ooc/chunk.h"
-#include "ooc/chunk_file.h"
-#include "ooc/manifest.h"
+#include "ooc/store/chunk.h"
+#include "ooc/store/chunk_file.h"
+#include "ooc/store/manifest.h"
 
 namespace meshpipe {
 

@@ -3,7 +3,7 @@
 // Format reference: 3D Systems, Inc., "StereoLithography Interface Specification", 1988.
 // Binary triangles are read in chunks of 64Ki records with fread; ascii files line by line from
 // 4 MiB buffered reads, numbers parsed with std::from_chars; no iostreams.
-#include "ooc/stl_io.h"
+#include "ooc/io/stl_io.h"
 
 #include <algorithm>
 #include <cerrno>

@@ -1,7 +1,7 @@
 // manifest.json <-> Manifest, with nlohmann/json. Doubles are written with the shortest
 // representation that reads back to the same bits; non-finite doubles (an empty bounding box
 // holds infinities) are written as the strings "inf", "-inf" and "nan".
-#include "ooc/manifest.h"
+#include "ooc/store/manifest.h"
 
 #include <cmath>
 #include <nlohmann/json.hpp>

@@ -8,9 +8,9 @@
 #include <optional>
 
 #include "core/selection.h"
-#include "ooc/chunk_codec.h"
-#include "ooc/store.h"
-#include "ooc/store_io.h"
+#include "ooc/store/chunk_codec.h"
+#include "ooc/store/store.h"
+#include "ooc/store/store_io.h"
 
 namespace meshpipe {
 

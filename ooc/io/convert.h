@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "core/mesh_stream.h"
-#include "ooc/mesh_io.h"
+#include "ooc/io/mesh_io.h"
 
 namespace meshpipe {
 

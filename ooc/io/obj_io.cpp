@@ -3,7 +3,7 @@
 // Format reference: Wavefront Technologies, "Object Files (.obj)", Appendix B1 of the Advanced
 // Visualizer manual. The parser is hand-written for speed: the file is read with fread in 4 MiB
 // chunks, lines are found with memchr, numbers are parsed with std::from_chars; no iostreams.
-#include "ooc/obj_io.h"
+#include "ooc/io/obj_io.h"
 
 #include <algorithm>
 #include <array>
