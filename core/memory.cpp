@@ -3,6 +3,8 @@
 #include <cstdio>
 #include <cstring>
 
+#include <malloc.h>
+
 namespace meshpipe {
 
 namespace {
@@ -37,6 +39,12 @@ bool reset_peak_rss() {
   bool ok = std::fputs("5", f) >= 0;
   ok = (std::fclose(f) == 0) && ok;
   return ok;
+}
+
+void release_free_memory() {
+#ifdef __GLIBC__
+  malloc_trim(0);
+#endif
 }
 
 }  // namespace meshpipe

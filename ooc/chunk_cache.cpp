@@ -37,103 +37,6 @@
 
 namespace meshpipe {
 
-// ------------------------------------------------------------------------------ memory sizes
-
-namespace {
-
-constexpr uint64_t kMiB = uint64_t(1) << 20;
-constexpr uint64_t kMinDefaultBudget = 64 * kMiB;
-
-std::string lower(std::string s) {
-  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
-  return s;
-}
-
-[[noreturn]] void bad_size(const std::string& text, const std::string& why) {
-  throw InvalidArgument("invalid memory size '" + text + "': " + why +
-                        " (examples: 1G, 512M, 64k, 1.5G, 100MiB, 1000000)");
-}
-
-}  // namespace
-
-uint64_t parse_memory_size(const std::string& text) {
-  size_t b = 0, e = text.size();
-  while (b < e && std::isspace(static_cast<unsigned char>(text[b]))) ++b;
-  while (e > b && std::isspace(static_cast<unsigned char>(text[e - 1]))) --e;
-  if (b == e) bad_size(text, "empty");
-
-  // Number: digits, optionally '.' and more digits.
-  size_t i = b;
-  unsigned __int128 whole = 0;
-  size_t n_whole = 0;
-  for (; i < e && std::isdigit(static_cast<unsigned char>(text[i])); ++i, ++n_whole) {
-    whole = whole * 10 + unsigned(text[i] - '0');
-    if (whole > UINT64_MAX) bad_size(text, "too large");
-  }
-  unsigned __int128 frac = 0, frac_den = 1;
-  size_t n_frac = 0;
-  if (i < e && text[i] == '.') {
-    ++i;
-    for (; i < e && std::isdigit(static_cast<unsigned char>(text[i])); ++i, ++n_frac) {
-      if (n_frac < 18) {  // more digits than that cannot change a byte count
-        frac = frac * 10 + unsigned(text[i] - '0');
-        frac_den *= 10;
-      }
-    }
-  }
-  if (n_whole + n_frac == 0) bad_size(text, "no number");
-
-  // Unit: optional spaces, then k/m/g/t (or nothing), then optional "b" or "ib".
-  while (i < e && std::isspace(static_cast<unsigned char>(text[i]))) ++i;
-  const std::string unit = lower(text.substr(i, e - i));
-  static const std::pair<const char*, int> kUnits[] = {
-      {"", 0},   {"b", 0},   {"k", 1}, {"kb", 1}, {"kib", 1}, {"m", 2},
-      {"mb", 2}, {"mib", 2}, {"g", 3}, {"gb", 3}, {"gib", 3}, {"t", 4},
-      {"tb", 4}, {"tib", 4}, {"p", 5}, {"pb", 5}, {"pib", 5}};
-  int power = -1;
-  for (const auto& u : kUnits) {
-    if (unit == u.first) power = u.second;
-  }
-  if (power < 0) bad_size(text, "unknown unit '" + unit + "'");
-
-  unsigned __int128 mult = 1;
-  for (int p = 0; p < power; ++p) mult *= 1024;
-  const unsigned __int128 bytes = whole * mult + frac * mult / frac_den;
-  if (bytes > UINT64_MAX) bad_size(text, "too large");
-  return static_cast<uint64_t>(bytes);
-}
-
-uint64_t default_memory_budget() {
-  if (const char* env = std::getenv("MESHPIPE_MEMORY_BUDGET"); env && *env) {
-    uint64_t b = 0;
-    try {
-      b = parse_memory_size(env);
-    } catch (const InvalidArgument& e) {
-      throw InvalidArgument(std::string("MESHPIPE_MEMORY_BUDGET: ") + e.what());
-    }
-    if (b == 0) throw InvalidArgument("MESHPIPE_MEMORY_BUDGET: the budget must not be 0");
-    return b;
-  }
-  uint64_t available = 0;
-  std::ifstream in("/proc/meminfo");
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream ls(line);
-    std::string key, unit;
-    uint64_t value = 0;
-    if (ls >> key >> value && key == "MemAvailable:") {
-      ls >> unit;
-      available = lower(unit) == "kb" ? value * 1024 : value;
-      break;
-    }
-  }
-  if (available == 0) {  // no /proc/meminfo (or an old kernel): free physical pages
-    const long pages = sysconf(_SC_AVPHYS_PAGES), page = sysconf(_SC_PAGESIZE);
-    if (pages > 0 && page > 0) available = uint64_t(pages) * uint64_t(page);
-  }
-  return std::max(available / 2, kMinDefaultBudget);
-}
-
 // ------------------------------------------------------------------------------ entries
 
 /// One cached chunk. Every field is guarded by Impl::mutex, except `chunk`'s contents, which
@@ -169,7 +72,7 @@ struct ThreadState {
 std::string mib(uint64_t bytes) {
   std::ostringstream s;
   s.precision(3);
-  s << bytes << " bytes (" << double(bytes) / double(kMiB) << " MiB)";
+  s << bytes << " bytes (" << double(bytes) / double(uint64_t(1) << 20) << " MiB)";
   return s.str();
 }
 

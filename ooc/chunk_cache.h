@@ -12,6 +12,7 @@
 #include <string>
 #include <thread>
 
+#include "core/memory_budget.h"
 #include "ooc/store/chunk.h"
 #include "ooc/store/store.h"
 
@@ -30,15 +31,6 @@ struct CacheStats {
   uint64_t over_budget_pins = 0;  ///< pins of a chunk larger than the whole budget
   uint64_t budget_bytes = 0;
 };
-
-/// Parse a memory size: "1G", "512M", "64k", "1.5G", "1000000" (bytes). Case-insensitive,
-/// optional "B"/"iB" suffix; powers of 1024.
-/// @throws InvalidArgument naming the text if it is not a size
-uint64_t parse_memory_size(const std::string& text);
-
-/// The default budget: MESHPIPE_MEMORY_BUDGET if set (parse_memory_size), else half of the
-/// available memory (MemAvailable in /proc/meminfo), at least 64 MiB.
-uint64_t default_memory_budget();
 
 class ChunkCache {
  public:

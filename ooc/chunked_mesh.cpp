@@ -1,7 +1,5 @@
 #include "ooc/chunked_mesh.h"
 
-#include <malloc.h>
-
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
@@ -11,12 +9,16 @@
 #include <thread>
 #include <unordered_map>
 
+#include "core/memory.h"
+#include "ooc/exec.h"
 #include "ooc/io/mesh_io.h"
 #include "ooc/store/store.h"
 
 namespace meshpipe {
 
 struct ChunkedMesh::Impl {
+  mutable std::mutex budget_mutex;
+  mutable std::unique_ptr<MemoryBudget> budget;  // (a store's at open, else made on first use)
   std::unique_ptr<Store> store;
   std::unique_ptr<ChunkCache> cache;
   std::vector<std::unique_ptr<Chunk>> memory;
@@ -29,6 +31,19 @@ struct ChunkedMesh::Impl {
   // chunk -> its seam vertices sorted by global id (for finding a copy by global id)
   mutable std::mutex index_mutex;
   mutable std::unordered_map<uint32_t, std::vector<std::pair<uint64_t, uint32_t>>> by_global;
+
+  /// A new cache for the store, its budget the elastic share of `budget`.
+  void make_cache() {
+    cache = std::make_unique<ChunkCache>(*store, budget->elastic_share());
+    budget->set_elastic([c = cache.get()](uint64_t share) { c->set_budget(share); });
+  }
+  void drop_cache() {
+    budget->clear_elastic();
+    cache.reset();
+  }
+  ~Impl() {
+    if (budget) budget->clear_elastic();  // before the cache goes
+  }
 };
 
 ChunkedMesh::ChunkedMesh(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -39,7 +54,8 @@ ChunkedMesh::~ChunkedMesh() = default;
 ChunkedMesh ChunkedMesh::open(const std::string& store_path, uint64_t budget) {
   auto impl = std::make_unique<Impl>();
   impl->store = std::make_unique<Store>(Store::open(store_path));
-  impl->cache = std::make_unique<ChunkCache>(*impl->store, budget);
+  impl->budget = std::make_unique<MemoryBudget>(budget);
+  impl->make_cache();
   const Manifest& m = impl->store->manifest();
   // The counts answer n_vertices() and the others without reading a chunk: they must not
   // contradict the chunk entries (verify_store() checks the entries against the chunks).
@@ -222,25 +238,27 @@ void ChunkedMesh::regroup(
   // of wave w only touch old chunks >= its first group id, which earlier waves never
   // overwrote: new chunk g replaces old chunk g and old chunks of group g have ids >= g).
   impl_->cache->flush();
-  const uint64_t budget = impl_->cache->budget();
   Store& st = *impl_->store;
   std::vector<uint64_t> raw(L);
   for (uint32_t c = 0; c < L; ++c)
     raw[c] = std::max<uint64_t>(1, st.manifest().chunks[c].raw_bytes);
-  impl_->cache.reset();  // nothing may be cached from the old layout
+  impl_->drop_cache();  // nothing may be cached from the old layout
   // (and its memory handed back before the waves take theirs, and each wave's after it:
   // freed memory stays with malloc otherwise, over the budget)
-  malloc_trim(0);
-  const int hw = std::max(1u, std::thread::hardware_concurrency());
+  release_free_memory();
+  // the waves' memory: the work share of the budget (the cache's is free meanwhile)
+  MemoryBudget::Lease lease =
+      impl_->budget->lease_up_to("regroup", impl_->budget->work_available());
+  const int hw = max_threads();
   for (uint32_t a = 0; a < G;) {
-    // a wave: as many groups as fit half the budget (decoded chunks take ~2x raw, the merged
-    // one as much again), at least one
+    // a wave: as many groups as fit the lease (decoded chunks take ~2x raw, the merged one as
+    // much again), at least one
     uint32_t b = a;
     uint64_t bytes = 0;
     while (b < G) {
       uint64_t gb = 0;
       for (uint32_t c = first[b]; c < first[b + 1]; ++c) gb += 4 * raw[c];
-      if (b > a && bytes + gb > budget / 2) break;
+      if (b > a && bytes + gb > lease.bytes()) break;
       bytes += gb;
       ++b;
     }
@@ -253,7 +271,7 @@ void ChunkedMesh::regroup(
     });
     tbb::parallel_for(a, b, [&](uint32_t g) { st.write_chunk(wave[g - a]); });
     wave.clear();
-    malloc_trim(0);
+    release_free_memory();
     a = b;
     // not cancellable: a half-regrouped staged generation could not be used
     if (progress) progress(double(a) / G);
@@ -262,7 +280,8 @@ void ChunkedMesh::regroup(
   m.chunks.resize(G);
   m.partition = std::move(partition);
   m.selections.clear();
-  impl_->cache = std::make_unique<ChunkCache>(st, budget);
+  lease.release();
+  impl_->make_cache();
   connectivity_changed();
 }
 
@@ -348,60 +367,60 @@ ChunkedMesh::Pin ChunkedMesh::pin(uint32_t chunk) const {
 }
 
 namespace {
+/// Chunks a parallel run may pin at once: a run may hold up to three pins per thread (its
+/// chunk and neighbours it looks up), decoded chunks taking about twice their raw bytes.
 int chunk_concurrency(const ChunkedMesh& m, ChunkCache* cache) {
-  const int hw = std::max(1u, std::thread::hardware_concurrency());
-  if (!cache || !m.manifest() || m.manifest()->chunks.empty()) return hw;
+  if (!cache || !m.manifest() || m.manifest()->chunks.empty()) return 0;
   uint64_t biggest = 1;
   for (auto& c : m.manifest()->chunks) biggest = std::max<uint64_t>(biggest, c.raw_bytes);
-  // Decoded chunks take about twice their raw section bytes.
-  // A pass may hold up to three pins per thread (its chunk and neighbours it looks up).
-  return static_cast<int>(std::clamp<uint64_t>(cache->budget() / (6 * biggest), 1, hw));
+  return static_cast<int>(std::clamp<uint64_t>(cache->budget() / (6 * biggest), 1, 1 << 20));
 }
 }  // namespace
 
-namespace {
-/// Runs `body(c)` for every chunk id in parallel within `concurrency`, reporting progress.
-void run_chunks(uint32_t n, int concurrency, const std::function<void(uint32_t)>& body,
-                const ProgressFn& progress) {
-  std::atomic<uint32_t> done{0};
-  std::atomic<bool> cancel{false};
-  std::mutex pm;
-  tbb::task_arena arena(concurrency);
-  arena.execute([&] {
-    tbb::parallel_for(uint32_t(0), n, [&](uint32_t c) {
-      if (cancel) return;
-      body(c);
-      const uint32_t d = ++done;
-      if (progress) {
-        std::lock_guard<std::mutex> lock(pm);
-        if (!progress(double(d) / n)) cancel = true;
-      }
-    });
-  });
-  if (cancel) throw Cancelled();
+MemoryBudget& ChunkedMesh::memory_budget() const {
+  std::lock_guard<std::mutex> lock(impl_->budget_mutex);
+  if (!impl_->budget) impl_->budget = std::make_unique<MemoryBudget>();
+  return *impl_->budget;
 }
-}  // namespace
+
+uint64_t ChunkedMesh::largest_chunk_faces() const {
+  uint64_t biggest = 0;
+  if (impl_->store) {
+    for (const ChunkInfo& c : impl_->store->manifest().chunks) biggest = std::max(biggest, c.faces);
+  } else {
+    for (const auto& c : impl_->memory) biggest = std::max<uint64_t>(biggest, c->mesh.n_faces());
+  }
+  return biggest;
+}
 
 void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
-                                 const ProgressFn& progress) const {
-  run_chunks(
-      static_cast<uint32_t>(n_chunks()), chunk_concurrency(*this, impl_->cache.get()),
+                                 const ProgressFn& progress, uint64_t task_bytes) const {
+  ParallelOptions o;
+  o.task_bytes = task_bytes;
+  o.thread_cap = [this] { return chunk_concurrency(*this, impl_->cache.get()); };
+  o.progress = progress;
+  run_parallel(
+      impl_->store ? &memory_budget() : nullptr, "chunks", static_cast<uint32_t>(n_chunks()),
       [&](uint32_t c) {
         Pin p = pin(c);
         fn(*p);
       },
-      progress);
+      o);
 }
 
 void ChunkedMesh::for_each_chunk_mut(const std::function<void(Chunk&)>& fn,
-                                     const ProgressFn& progress) {
-  run_chunks(
-      static_cast<uint32_t>(n_chunks()), chunk_concurrency(*this, impl_->cache.get()),
+                                     const ProgressFn& progress, uint64_t task_bytes) {
+  ParallelOptions o;
+  o.task_bytes = task_bytes;
+  o.thread_cap = [this] { return chunk_concurrency(*this, impl_->cache.get()); };
+  o.progress = progress;
+  run_parallel(
+      impl_->store ? &memory_budget() : nullptr, "chunks", static_cast<uint32_t>(n_chunks()),
       [&](uint32_t c) {
         Pin p = pin(c);
         fn(p.mutable_chunk());
       },
-      progress);
+      o);
 }
 
 void ChunkedMesh::commit() {

@@ -15,17 +15,18 @@
 
 #include "core/halfedge_mesh.h"
 #include "core/selection.h"
-#include "ooc/store/chunk.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/store/manifest.h"
 #include "ooc/seam_index.h"
+#include "ooc/store/chunk.h"
+#include "ooc/store/manifest.h"
 
 namespace meshpipe {
 
 class ChunkedMesh {
  public:
-  /// Open a store, paging its chunks through a cache of `budget` bytes
-  /// (0 = default_memory_budget()).
+  /// Open a store. `budget` (bytes, 0 = default_memory_budget()) is the memory of everything
+  /// done on the mesh: the cache of its chunks and the working sets of the operations run on
+  /// it (memory_budget()).
   static ChunkedMesh open(const std::string& store_path, uint64_t budget = 0);
   /// Read a file (PLY, OBJ, STL) into memory as a single chunk.
   static ChunkedMesh load(const std::string& file, const ReadOptions& options = {});
@@ -83,12 +84,24 @@ class ChunkedMesh {
   /// The chunk of element `h` of kind `k`, pinned, after checking the handle (see traversal).
   Pin pin_element(Handle h, ElementKind k) const;
 
-  /// Run `fn` on every chunk in parallel (TBB), as many at once as the budget allows.
-  /// @param progress  fraction of chunks done; false cancels (throws Cancelled)
-  void for_each_chunk(const std::function<void(const Chunk&)>& fn,
-                      const ProgressFn& progress = {}) const;
+  /// Run `fn` on every chunk in parallel (run_parallel, ooc/exec.h), as many at once as the
+  /// memory budget allows: each run leases its threads' working memory from memory_budget()
+  /// (the cache gives it up meanwhile) and pins no more chunks than the cache holds.
+  /// @param progress    fraction of chunks done; false cancels (throws Cancelled)
+  /// @param task_bytes  working memory `fn` needs for one chunk besides the pinned chunk (the
+  ///                    op's estimate for the largest chunk); 0 = none
+  void for_each_chunk(const std::function<void(const Chunk&)>& fn, const ProgressFn& progress = {},
+                      uint64_t task_bytes = 0) const;
   /// Same, with write access (chunks are marked dirty).
-  void for_each_chunk_mut(const std::function<void(Chunk&)>& fn, const ProgressFn& progress = {});
+  void for_each_chunk_mut(const std::function<void(Chunk&)>& fn, const ProgressFn& progress = {},
+                          uint64_t task_bytes = 0);
+
+  /// The memory budget of everything done on this mesh: its cache (the budget's elastic
+  /// lease) and every operation's working sets. A store's total is the `budget` of open(); an
+  /// in-memory mesh's is default_memory_budget(), made on first use.
+  MemoryBudget& memory_budget() const;
+  /// The faces of the largest chunk (the unit of the ops' working-set estimates).
+  uint64_t largest_chunk_faces() const;
 
   /// Write dirty chunks back and publish a new generation (stores only), then remove the files
   /// no generation needs any more (unless another process or ChunkedMesh has the store open:

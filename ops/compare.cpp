@@ -610,10 +610,22 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     RTCDevice d;
     ~DevGuard() { rtcReleaseDevice(d); }
   } guard{dev};
-  const uint64_t budget = opt.memory_budget ? opt.memory_budget : (uint64_t(1) << 30);
+  // The budget: each mesh gets half (all of it if they are one), shared by its cache and the
+  // BVHs of its chunks (the query structure of the other's samples).
+  const uint64_t budget = opt.memory_budget
+                              ? opt.memory_budget
+                              : std::min(a.memory_budget().total(), b.memory_budget().total());
+  const bool same = &a == &b;
+  MemoryBudget::Cap cap_a = a.memory_budget().cap(same ? budget : budget / 2);
+  MemoryBudget::Cap cap_b = same ? MemoryBudget::Cap() : b.memory_budget().cap(budget / 2);
+  MemoryBudget::Lease bvh_a =
+      a.memory_budget().lease_up_to("compare: BVHs", same ? a.memory_budget().work_available() / 2
+                                                          : a.memory_budget().work_available());
+  MemoryBudget::Lease bvh_b =
+      b.memory_budget().lease_up_to("compare: BVHs", b.memory_budget().work_available());
   // origin: centre of both meshes' bounds (computed by the targets)
   CompareResult r;
-  Target ta(a, dev, Vec3::Zero(), budget / 2), tb(b, dev, Vec3::Zero(), budget / 2);
+  Target ta(a, dev, Vec3::Zero(), bvh_a.bytes()), tb(b, dev, Vec3::Zero(), bvh_b.bytes());
   BBox all;
   for (auto& x : ta.bounds()) all.add(x);
   for (auto& x : tb.bounds()) all.add(x);

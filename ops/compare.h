@@ -29,9 +29,10 @@ struct CompareOptions {
   bool refine_max = true;
   /// Seed of the sampling (the same seed gives the same samples).
   uint64_t seed = 1;
-  /// Bytes for the distance-query structures (BVHs) of the other surface's chunks, kept
-  /// under it least recently used first (each thread also holds the few it is querying);
-  /// 0 = 1 GiB.
+  /// Bytes for the whole comparison: each mesh's budget is capped at half of it (all of it
+  /// when both are one mesh) for the run, and that half holds its chunk cache and the
+  /// distance-query structures (BVHs) of its chunks, kept least recently used first (each
+  /// thread also holds the few it is querying); 0 = the smaller of the two meshes' budgets.
   uint64_t memory_budget = 0;
   /// Fraction done; false cancels (throws Cancelled).
   ProgressFn progress;

@@ -7,12 +7,9 @@
 // former seams become interior and are simplified in the next pass.
 #include "ops/simplify.h"
 
-#include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_sort.h>
 #include <tbb/task_arena.h>
-
-#include <malloc.h>
 
 #include <algorithm>
 #include <atomic>
@@ -28,7 +25,9 @@
 #include <unordered_map>
 
 #include "core/huge_alloc.h"
+#include "core/memory.h"
 #include "ooc/chunked_mesh.h"
+#include "ooc/exec.h"
 #include "ooc/seam_match.h"
 #include "ops/simplify_qem.h"
 
@@ -1113,7 +1112,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
           chunk_error[ch.id] = o.max_error;
           chunk_faces[ch.id] = ch.mesh.n_faces();
         },
-        progress);
+        progress, mesh.largest_chunk_faces() * kChunkWorkBytesPerFace);
     rematch(mesh);
     pass.faces_after = mesh.n_faces();
     pass.error_limit = opt.max_error;
@@ -1136,22 +1135,29 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
     sample.push_back(c);
   // The curve runs' steps are kept (about kStepBytesPerFace) where they fit a quarter of the
   // budget: the chunk's own run then redoes them up to its stop instead of running again.
-  const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
+  const uint64_t budget = mesh.is_store() ? mesh.memory_budget().total() : 0;
   const bool keep_steps =
       budget == 0 || double(pass.faces_before) / L * double(sample.size()) * kStepBytesPerFace <=
-                         double(budget) / 4;
+                         double(budget) * MemoryBudget::kCacheCeiling / 4;
+  const uint64_t task_bytes = mesh.largest_chunk_faces() * kChunkWorkBytesPerFace;
   std::vector<std::vector<qem::Step>> steps(L);
   std::atomic<uint64_t> sample_faces{0};
-  tbb::parallel_for(size_t(0), sample.size(), [&](size_t i) {
-    const uint32_t c = sample[i];
-    Chunk copy = *mesh.pin(c);  // the curve run must not change the chunk
-    before[c] = copy.mesh.n_faces();
-    sample_faces += before[c];
-    const uint64_t floor = uint64_t(double(before[c]) * frac / 8);
-    qem::Output o = simplify_chunk(copy, movable, opt, {floor, 0}, opt.max_error, true, false);
-    curves[c] = std::move(o.curve);
-    if (keep_steps) steps[c] = std::move(o.steps);
-  });
+  ParallelOptions curve_run;
+  curve_run.task_bytes = task_bytes;
+  run_parallel(
+      mesh.is_store() ? &mesh.memory_budget() : nullptr, "simplify: error curves",
+      static_cast<uint32_t>(sample.size()),
+      [&](uint32_t i) {
+        const uint32_t c = sample[i];
+        Chunk copy = *mesh.pin(c);  // the curve run must not change the chunk
+        before[c] = copy.mesh.n_faces();
+        sample_faces += before[c];
+        const uint64_t floor = uint64_t(double(before[c]) * frac / 8);
+        qem::Output o = simplify_chunk(copy, movable, opt, {floor, 0}, opt.max_error, true, false);
+        curves[c] = std::move(o.curve);
+        if (keep_steps) steps[c] = std::move(o.steps);
+      },
+      curve_run);
   if (progress && !progress(0.3)) throw Cancelled();
   (void)p1;
   const double scale_up =
@@ -1223,7 +1229,7 @@ SimplifyPass chunk_pass(ChunkedMesh& mesh, const Selection* movable, const Simpl
         std::lock_guard<std::mutex> l(mu);
         res.max_error = std::max(res.max_error, o.max_error);
       },
-      p2);
+      p2, task_bytes);
   rematch(mesh, &records);
   res.collapses += collapses;
   pass.faces_after = mesh.n_faces();
@@ -1289,7 +1295,8 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
   std::vector<double> pass_error;    // per chunk: the largest error of the last pass's collapses
   std::vector<uint64_t> pass_faces;  // per chunk: its faces after the last pass
   // A regrouping merges more than pairs only up to the faces of the largest chunk at the
-  // start: the caller sized the threads' working memory by it (see plan_groups).
+  // start (see plan_groups), so that the chunks, and the passes' working sets, stay about the
+  // size they started at.
   uint64_t group_cap = 0;
   if (const Manifest* man = mesh.manifest())
     for (const ChunkInfo& c : man->chunks) group_cap = std::max(group_cap, c.faces);
@@ -1301,30 +1308,13 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
     for (uint32_t g = 0; g + 1 < first.size(); ++g)
       for (uint32_t c = first[g]; c < first[g + 1]; ++c) lod_parent.push_back(g);
   };
-  // what fits the budget as one chunk (the chunk's mesh and the engine's working set)
-  const uint64_t budget = mesh.cache() ? mesh.cache()->budget() : 0;
-  // Chunks merged beyond the largest at the start take that much more working memory a
-  // thread: the cache gives it up, so that the total stays within the budget.
-  auto fit_cache_to_chunks = [&] {
-    const Manifest* man = mesh.manifest();
-    if (!mesh.cache() || !man) return;
-    uint64_t biggest = 0;
-    for (const ChunkInfo& c : man->chunks) biggest = std::max(biggest, c.faces);
-    const uint64_t threads = uint64_t(std::min<size_t>(
-        size_t(tbb::this_task_arena::max_concurrency()),
-        tbb::global_control::active_value(tbb::global_control::max_allowed_parallelism)));
-    const uint64_t grow =
-        biggest > group_cap ? threads * (biggest - group_cap) * kChunkWorkBytesPerFace : 0;
-    mesh.cache()->set_budget(std::max(budget / 4, budget > grow ? budget - grow : 0));
+  // What fits the budget as one chunk (the chunk's mesh and the engine's working set): the
+  // cache's largest share, which it gives up while the chunks are regrouped into one.
+  const uint64_t budget = mesh.is_store() ? mesh.memory_budget().total() : 0;
+  auto fits = [&](uint64_t faces) {
+    return budget == 0 ||
+           double(faces * kWorkBytesPerFace) <= double(budget) * MemoryBudget::kCacheCeiling;
   };
-  struct RestoreBudget {  // (the caller's budget again at the end, however the run ends)
-    ChunkedMesh& mesh;
-    uint64_t budget;
-    ~RestoreBudget() {
-      if (mesh.cache() && mesh.cache()->budget() != budget) mesh.cache()->set_budget(budget);
-    }
-  } restore_budget{mesh, budget};
-  auto fits = [&](uint64_t faces) { return budget == 0 || faces * kWorkBytesPerFace <= budget; };
   bool aim_double = true;
   // (a run that fails or is cancelled keeps no levels: the last would not be the chunks)
   struct DropLevelsUnlessDone {
@@ -1388,7 +1378,6 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
           },
           tree);
       rematch(mesh, &records);
-      fit_cache_to_chunks();
     }
     // If twice the goal fits as one chunk, the chunks stop there: the last half of the
     // collapses, which decide the largest error, are made with no seams in the way.
@@ -1405,7 +1394,7 @@ SimplifyResult simplify(ChunkedMesh& mesh, const Selection* movable, const Simpl
                                  pass_goal == goal, res, p, pass_error, pass_faces);
     res.passes.push_back(ps);
     keep_level();
-    malloc_trim(0);  // hand the pass's freed working memory back: the budget is for the next
+    release_free_memory();  // the pass's freed working memory: the budget is for the next
     const bool met = want.vertices ? double(mesh.n_vertices()) <= 1.01 * double(want.vertices)
                                    : double(mesh.n_faces()) <= 1.01 * double(goal);
     if (met || mesh.n_chunks() <= 1) break;

@@ -1,11 +1,9 @@
 #include "ops/simplify_file.h"
 
-#include <tbb/global_control.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <filesystem>
-#include <thread>
 
 #include "core/memory.h"
 #include "ooc/chunked_mesh.h"
@@ -27,20 +25,9 @@ constexpr uint64_t kInMemoryBytesPerFace = 320;
 /// The fewest bytes a face takes in a file whose header gives no count (an OBJ: "f a b c" and
 /// half a "v x y z" line), so that the face count is not underestimated.
 constexpr uint64_t kFileBytesPerFaceMin = 16;
-/// What the process takes besides the cache and the working sets (code, libraries, buffers).
-constexpr uint64_t kBaseBytes = uint64_t(16) << 20;
 
 bool is_store_dir(const std::string& p) {
   return fs::is_directory(p) && fs::exists(fs::path(p) / "manifest.json");
-}
-
-/// Threads for simplifying a store whose largest chunk has `biggest` faces within `budget`
-/// bytes in all: half of it at most for the working sets of the chunks simplified at once.
-int simplify_threads(uint64_t biggest, uint64_t budget) {
-  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  if (biggest == 0) return hw;
-  return static_cast<int>(
-      std::clamp<uint64_t>(budget / 2 / (biggest * kChunkWorkBytesPerFace), 1, hw));
 }
 
 /// Removes `path` (a file or directory) unless disarmed.
@@ -56,21 +43,7 @@ struct RemoveOnFailure {
 }  // namespace
 
 SimplifyResult simplify_store(const std::string& path, uint64_t budget, const SimplifyOptions& o) {
-  if (budget == 0) budget = default_memory_budget();
-  uint64_t biggest = 0;
-  {
-    const ChunkedMesh probe = ChunkedMesh::open(path, budget / 10 * 6);
-    if (const Manifest* man = probe.manifest())
-      for (const ChunkInfo& c : man->chunks) biggest = std::max(biggest, c.faces);
-  }
-  const int threads = simplify_threads(biggest, budget);
-  const uint64_t work = uint64_t(threads) * biggest * kChunkWorkBytesPerFace + kBaseBytes;
-  // At most 60% for the cache: after the first pass the chunks are small and their arrays come
-  // from malloc's arenas, where freed blocks stay; a larger cache went over the budget there.
-  const uint64_t cache =
-      std::clamp<uint64_t>(budget > work ? budget - work : 0, budget / 4, budget / 10 * 6);
-  tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
-  ChunkedMesh m = ChunkedMesh::open(path, cache);
+  ChunkedMesh m = ChunkedMesh::open(path, budget);  // (the mesh's budget bounds the whole run)
   SimplifyResult r = simplify(m, nullptr, o);
   m.commit();
   return r;

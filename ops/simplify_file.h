@@ -49,9 +49,8 @@ SimplifyFileResult simplify_file(const std::string& in, const std::string& out,
                                  const SimplifyFileOptions& options = {});
 
 /// Simplify the store at `path` in place and commit it, within `memory_budget` bytes for the
-/// whole run (0 = default_memory_budget()): the chunk cache gets at most 60% of it and at
-/// least a quarter, the rest is the working sets of as many threads as it holds
-/// (kChunkWorkBytesPerFace per face of the largest chunk each) and the regrouping waves.
+/// whole run (0 = default_memory_budget()): the store is opened with that budget, which the
+/// chunk cache and the passes' working sets share (see MemoryBudget, simplify()).
 SimplifyResult simplify_store(const std::string& path, uint64_t memory_budget,
                               const SimplifyOptions& options);
 

@@ -85,9 +85,10 @@ void bind_chunked_class(py::module_& m) {
         return p;
       },
       py::arg("path"), py::arg("memory") = "",
-      "Open a store; memory is the cache budget (\"1G\", \"512M\"; default: MESHPIPE_MEMORY_BUDGET "
-      "or\n"
-      "half the available RAM).");
+      "Open a store. memory (\"1G\", \"512M\"; default: MESHPIPE_MEMORY_BUDGET or half the\n"
+      "available RAM) bounds the peak memory of everything done on it: its chunk cache and\n"
+      "the working sets of every operation (simplify, selections, delete, compare, export)\n"
+      "share it, so that a script's peak stays within memory beyond the interpreter's own.");
   c.def_property_readonly(
       "path", [](const PyChunked& p) { return p.path; }, "The store directory.");
   c.def(
@@ -271,8 +272,11 @@ void bind_chunked_class(py::module_& m) {
   c.def(
       "export",
       [](PyChunked& p, const std::string& out) {
+        // (the export reads the store on its own: the cache gives up the work share for it)
+        MemoryBudget& mb = p.mesh->memory_budget();
+        MemoryBudget::Lease lease = mb.lease_up_to("export", mb.work_available());
         ExportOptions o;
-        o.memory_budget = p.mesh->cache() ? p.mesh->cache()->budget() : 0;
+        o.memory_budget = lease.bytes();
         MeshUse use(p.mesh.get(), "export", Use::Read);
         py::gil_scoped_release r;
         export_store(p.path, out, o);

@@ -291,8 +291,8 @@ py::array to_numpy(const ChunkedProperty& p) {
         canon[c] = canonical_of(*ix, p.kind, c);
         total += canon[c].size();
       }
-      const uint64_t budget =
-          p.mesh->cache() ? p.mesh->cache()->budget() : std::numeric_limits<uint64_t>::max();
+      const uint64_t budget = p.mesh->is_store() ? p.mesh->memory_budget().work_available()
+                                                 : std::numeric_limits<uint64_t>::max();
       if (total * sizeof(T) > budget)
         throw BudgetError("to_numpy: " + std::to_string((total * sizeof(T)) >> 20) +
                           " MiB do not fit the memory budget of " + std::to_string(budget >> 20) +

@@ -62,7 +62,8 @@ void bind_compare(py::module_& m) {
       "`meshpipe compare`: `samples` area samples a surface (0 = 10 a face of the larger, at\n"
       "most 20 million) plus every vertex; sample_edges adds samples along the edges and\n"
       "refine_max a climb from the largest distances to their peaks (both for the max only).\n"
-      "memory: bytes for the other surface's query structures ('1G'; '' = 1 GiB).\n"
+      "memory: the whole comparison's memory, both meshes' caches and query structures\n"
+      "  ('1G'; '' = the smaller of the two meshes' budgets).\n"
       "Returns {'a_to_b', 'b_to_a', 'symmetric': {samples, edge_samples, max, mean, rms, max_at},\n"
       "'diagonal': of both bounding boxes (the relative unit), 'seconds', 'text': the report}.");
 }

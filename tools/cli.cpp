@@ -15,15 +15,13 @@
 #include <thread>
 #include <vector>
 
-#include <tbb/global_control.h>
-
 #include "core/error.h"
 #include "core/memory.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/chunked_mesh.h"
-#include "ooc/io/convert.h"
 #include "ooc/export.h"
 #include "ooc/import/importer.h"
+#include "ooc/io/convert.h"
 #include "ooc/io/mesh_io.h"
 #include "ooc/store/store.h"
 #include "ops/compare.h"

@@ -1007,47 +1007,56 @@ TEST(Simplify, RegroupingMergesChunksUpToTheLargestStartingChunk) {
   cm.for_each_chunk([](const Chunk& ch) { EXPECT_TRUE(ch.mesh.check_topology().ok()); });
 }
 
-TEST(Simplify, ChunksMergedBeyondTheStartingSizeTakeTheirWorkingMemoryFromTheCache) {
+TEST(Simplify, EachPassLeasesItsThreadsWorkingSetsFromTheMeshBudget) {
   // 60 chunks to 60% under a budget the result cannot fit as one chunk: pairs still merge
-  // after pass 1, into chunks larger than any at the start. In each pass the cache's budget
-  // is the caller's less what the threads' working sets grow by (read from the levels kept:
-  // a pass's chunks are the previous level's groups), and the caller's again at the end.
+  // after pass 1, into chunks larger than any at the start. Each pass's threads lease
+  // kChunkWorkBytesPerFace per face of the largest chunk they run on from the mesh's budget,
+  // the cache shrinking to make room (the cache and the leases within the budget), and all of
+  // it is given back at the end.
   const std::string store = closed_scan_store(60000, 11, "grow", 1000);
   SimplifyOptions o;
   o.ratio = 0.6;
   o.keep_levels = true;
   const uint64_t B = 6 << 20;
   ChunkedMesh cm = ChunkedMesh::open(store, B);
+  MemoryBudget& mb = cm.memory_budget();
+  ASSERT_EQ(mb.total(), B);
   uint64_t cap = 0;
   for (const ChunkInfo& c : cm.manifest()->chunks) cap = std::max(cap, c.faces);
   std::mutex mu;
-  std::set<uint64_t> seen;
+  std::set<uint64_t> chunk_leases;
+  int calls = 0;
   o.progress = [&](double) {
     std::lock_guard<std::mutex> l(mu);
-    seen.insert(cm.cache()->budget());
+    uint64_t work = 0;
+    for (const auto& [name, bytes] : mb.leases()) {
+      work += bytes;
+      if (name == "chunks") chunk_leases.insert(bytes);
+    }
+    EXPECT_EQ(cm.cache()->budget(), mb.elastic_share());
+    EXPECT_LE(cm.cache()->budget() + work, B);
+    ++calls;
     return true;
   };
-  const uint64_t threads = uint64_t(tbb::this_task_arena::max_concurrency());
   const SimplifyResult r = simplify(cm, nullptr, o);
-  EXPECT_EQ(cm.cache()->budget(), B);
+  EXPECT_GT(calls, 0);
+  EXPECT_TRUE(mb.leases().empty());
+  EXPECT_EQ(cm.cache()->budget(), uint64_t(double(B) * MemoryBudget::kCacheCeiling));
   ASSERT_GE(r.passes.size(), 2u);
   const std::vector<LodLevel>& lod = cm.manifest()->lod;
   ASSERT_EQ(lod.size(), r.passes.size() + 1);
-  std::set<uint64_t> expected{B};
-  uint64_t lowest = B;
+  uint64_t merged = 0;                            // the largest chunk a pass after the first ran on
   for (size_t k = 1; k < r.passes.size(); ++k) {  // pass k + 1 runs on level k's groups
     std::vector<uint64_t> group(lod[k + 1].chunks.size(), 0);
     for (size_t c = 0; c < lod[k].chunks.size(); ++c)
       group[lod[k].parent[c]] += lod[k].chunks[c].faces;
-    const uint64_t biggest = *std::max_element(group.begin(), group.end());
-    const uint64_t grow = biggest > cap ? threads * (biggest - cap) * kChunkWorkBytesPerFace : 0;
-    const uint64_t b = std::max(B / 4, B > grow ? B - grow : 0);
-    expected.insert(b);
-    lowest = std::min(lowest, b);
+    merged = std::max(merged, *std::max_element(group.begin(), group.end()));
   }
-  EXPECT_LT(lowest, B) << "no pass had chunks larger than at the start";
-  for (uint64_t b : seen) EXPECT_TRUE(expected.count(b)) << b;
-  EXPECT_TRUE(seen.count(lowest));
+  EXPECT_GT(merged, cap) << "no pass had chunks larger than at the start";
+  bool found = false;  // that pass's lease: some threads' working sets for that chunk size
+  for (uint64_t bytes : chunk_leases)
+    for (uint64_t t = 1; t <= 64; ++t) found |= bytes == t * merged * kChunkWorkBytesPerFace;
+  EXPECT_TRUE(found);
   EXPECT_LE(std::abs(double(cm.n_faces()) - double(r.target_faces)), 0.01 * r.target_faces);
   cm.for_each_chunk([](const Chunk& ch) { EXPECT_TRUE(ch.mesh.check_topology().ok()); });
 }
