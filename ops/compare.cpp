@@ -12,6 +12,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <list>
 #include <map>
 #include <memory>
@@ -21,7 +22,9 @@
 
 #include "core/error.h"
 #include "core/geometry.h"
+#include "core/memory.h"
 #include "ooc/chunked_mesh.h"
+#include "ooc/exec.h"
 
 namespace meshpipe {
 
@@ -29,6 +32,21 @@ namespace {
 
 /// One chunk of the target surface as an Embree scene, with double positions for exact
 /// distances (Embree's float BVH only prunes).
+/// Memory of a chunk's BVH: Embree's tree over its triangles with its vertex and index
+/// buffers (about 75 bytes a triangle once built, 110 while it is built), and the points and
+/// triangles kept for the exact
+/// distances.
+uint64_t bvh_bytes(uint64_t points, uint64_t triangles) {
+  return points * 36 + triangles * 110;
+}
+
+/// Working memory of sampling one source chunk besides the BVHs it queries: the spatial
+/// orders of its faces and vertices and the climbs' seeds, per face.
+constexpr uint64_t kSampleBytesPerFace = 16;
+
+/// Each mesh's share of a comparison's budget.
+constexpr double kMeshShare = 0.4;
+
 struct ChunkBvh {
   RTCScene scene = nullptr;
   std::vector<Vec3> points;  // relative to the origin
@@ -86,7 +104,24 @@ class Target {
     });
   }
   const std::vector<BBox>& bounds() const { return bounds_; }
+  /// What one thread's queries hold alive at most (Probe::kHeld BVHs of the largest chunk).
+  uint64_t held_bytes() const {
+    const uint64_t f = m_.largest_chunk_faces();
+    return Probe::kHeld * bvh_bytes(f / 2 + 3, f);
+  }
   void set_origin(const Vec3& o) { origin_ = o; }
+  /// Bytes of BVHs kept (least recently used first out; the one in use stays).
+  void set_budget(uint64_t bytes) {
+    std::lock_guard<std::mutex> l(mu_);
+    budget_ = bytes;
+  }
+  /// Drop every kept BVH.
+  void clear() {
+    std::lock_guard<std::mutex> l(mu_);
+    cache_.clear();
+    lru_.clear();
+    bytes_ = 0;
+  }
   const Vec3& origin() const { return origin_; }
 
   std::shared_ptr<const ChunkBvh> get(uint32_t c) {
@@ -127,7 +162,7 @@ class Target {
     rtcAttachGeometry(bvh->scene, g);
     rtcReleaseGeometry(g);
     rtcCommitScene(bvh->scene);
-    bvh->bytes = bvh->points.size() * 36 + bvh->tris.size() * 80;
+    bvh->bytes = bvh_bytes(bvh->points.size(), bvh->tris.size());
     std::lock_guard<std::mutex> l(mu_);
     auto [it, fresh] = cache_.emplace(c, bvh);
     if (!fresh) return it->second;
@@ -150,7 +185,7 @@ class Target {
     bool valid = false;
     Vec3 p;
     double d = 0;
-    static constexpr int kHeld = 4;
+    static constexpr int kHeld = 2;
     std::array<std::pair<uint32_t, std::shared_ptr<const ChunkBvh>>, kHeld> held;
     int next = 0;
     const ChunkBvh* find(uint32_t c) const {
@@ -591,7 +626,7 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
         }
         acc.add(all.n, all.en, all.mx, all.mx_at, all.s, all.s2);
       },
-      progress);
+      progress, dst.held_bytes() + src.largest_chunk_faces() * kSampleBytesPerFace);
 }
 
 }  // namespace
@@ -599,6 +634,18 @@ void one_way(const ChunkedMesh& src, const std::vector<BBox>& src_bounds, Target
 CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
                              const CompareOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
+  // The budget: each mesh gets kMeshShare of it (twice that if they are one), shared by its
+  // cache, the BVHs of its chunks while the other's samples query them, and the BVHs its own
+  // sampling threads hold (their runs' leases); the rest is for Embree's own allocations
+  // (per-thread blocks, build scratch), which no lease counts.
+  const uint64_t budget = opt.memory_budget
+                              ? opt.memory_budget
+                              : std::min(a.memory_budget().total(), b.memory_budget().total());
+  const bool same = &a == &b;
+  MemoryBudget::Cap cap_a =
+      a.memory_budget().cap(uint64_t(double(budget) * kMeshShare * (same ? 2 : 1)));
+  MemoryBudget::Cap cap_b =
+      same ? MemoryBudget::Cap() : b.memory_budget().cap(uint64_t(double(budget) * kMeshShare));
   std::atomic<uint64_t> fa{0}, fb{0};
   const SurfaceSize size_a = surface_size(a, fa), size_b = surface_size(b, fb);
   if (fa == 0 || fb == 0) throw InvalidArgument("compare: both meshes need faces");
@@ -610,22 +657,9 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     RTCDevice d;
     ~DevGuard() { rtcReleaseDevice(d); }
   } guard{dev};
-  // The budget: each mesh gets half (all of it if they are one), shared by its cache and the
-  // BVHs of its chunks (the query structure of the other's samples).
-  const uint64_t budget = opt.memory_budget
-                              ? opt.memory_budget
-                              : std::min(a.memory_budget().total(), b.memory_budget().total());
-  const bool same = &a == &b;
-  MemoryBudget::Cap cap_a = a.memory_budget().cap(same ? budget : budget / 2);
-  MemoryBudget::Cap cap_b = same ? MemoryBudget::Cap() : b.memory_budget().cap(budget / 2);
-  MemoryBudget::Lease bvh_a =
-      a.memory_budget().lease_up_to("compare: BVHs", same ? a.memory_budget().work_available() / 2
-                                                          : a.memory_budget().work_available());
-  MemoryBudget::Lease bvh_b =
-      b.memory_budget().lease_up_to("compare: BVHs", b.memory_budget().work_available());
   // origin: centre of both meshes' bounds (computed by the targets)
   CompareResult r;
-  Target ta(a, dev, Vec3::Zero(), bvh_a.bytes()), tb(b, dev, Vec3::Zero(), bvh_b.bytes());
+  Target ta(a, dev, Vec3::Zero(), 0), tb(b, dev, Vec3::Zero(), 0);
   BBox all;
   for (auto& x : ta.bounds()) all.add(x);
   for (auto& x : tb.bounds()) all.add(x);
@@ -660,10 +694,23 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
     if (!opt.sample_edges || !(z.edges > 0)) return 0.0;
     return std::min(std::sqrt(density(z)), 0.25 * n_samples / z.edges);
   };
-  one_way(a, ta.bounds(), tb, density(size_a), edge_density(size_a), opt.refine_max, opt.seed, ab,
-          p1);
-  one_way(b, tb.bounds(), ta, density(size_b), edge_density(size_b), opt.refine_max, opt.seed + 1,
-          ba, p2);
+  // One direction at a time: the target's BVHs are leased from its mesh's budget (what its
+  // work share holds besides the sampling threads' own when both are one mesh, at least one
+  // chunk's) and dropped after.
+  auto one_way_within = [&](const ChunkedMesh& src, const Target& from, const ChunkedMesh& to,
+                            Target& dst, const SurfaceSize& z, uint64_t seed, Accum& acc,
+                            const ProgressFn& p) {
+    MemoryBudget& mb = to.memory_budget();
+    const uint64_t held = same ? uint64_t(max_threads()) * dst.held_bytes() : 0;
+    const uint64_t room = mb.work_available();
+    MemoryBudget::Lease bvhs =
+        mb.lease_up_to("compare: BVHs", room > held ? room - held : 0, dst.held_bytes() / 2);
+    dst.set_budget(bvhs.bytes());
+    one_way(src, from.bounds(), dst, density(z), edge_density(z), opt.refine_max, seed, acc, p);
+    dst.clear();
+  };
+  one_way_within(a, ta, b, tb, size_a, opt.seed, ab, p1);
+  one_way_within(b, tb, a, ta, size_b, opt.seed + 1, ba, p2);
   r.a_to_b = ab.stats();
   r.b_to_a = ba.stats();
   r.symmetric.samples = r.a_to_b.samples + r.b_to_a.samples;
