@@ -1,7 +1,20 @@
 #!/usr/bin/env bash
 # Runs every benchmark program of a build directory and prints its figures.
+# Everything it prints is also appended to bench/RESULTS.md, under the date, the commit, the
+# machine and the command line, so that the figures quoted anywhere can be traced to a run.
 set -euo pipefail
 BUILD=${1:-build}
+RESULTS="$(dirname "$0")/RESULTS.md"
+{
+  echo
+  echo "## $(date -u '+%Y-%m-%d %H:%M UTC'), commit $(git -C "$(dirname "$0")" rev-parse --short HEAD 2>/dev/null || echo '?')"
+  echo
+  echo "Machine: $(nproc) cores ($(sed -n 's/^model name\s*: //p' /proc/cpuinfo | head -1)), $(awk '/MemTotal/ {printf "%.0f GiB", $2 / 1048576}' /proc/meminfo) RAM. Command: \`bench/run.sh $*\` with MESHPIPE_SIMPLIFY_SIZES='${MESHPIPE_SIMPLIFY_SIZES:-}' MESHPIPE_PEERS_SIZES='${MESHPIPE_PEERS_SIZES:-}' MESHPIPE_SELECT_FACES='${MESHPIPE_SELECT_FACES:-}' MESHPIPE_BENCH_SIZES='${MESHPIPE_BENCH_SIZES:-}'"
+  echo
+  echo '```'
+} >>"$RESULTS"
+exec > >(tee -a "$RESULTS") 2>&1
+trap 'echo "\`\`\`" >>"$RESULTS"' EXIT
 for b in "$BUILD"/bench/bench_*; do
   [ -x "$b" ] || continue
   case "$(basename "$b")" in

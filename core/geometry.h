@@ -71,4 +71,19 @@ inline double point_triangle_distance2(const Vec3& p, const Vec3& a, const Vec3&
   return closest_point_barycentric(p, a, b, c, w);
 }
 
+/// The Morton (Z-order) code of cell (x, y, z): their low 21 bits interleaved, x's lowest.
+/// Cells close in space get close codes: sorting by it gives a spatial order.
+inline uint64_t morton_code(uint32_t x, uint32_t y, uint32_t z) {
+  auto spread = [](uint64_t v) {  // the 21 bits of v at every third position
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffull;
+    v = (v | v << 16) & 0x1f0000ff0000ffull;
+    v = (v | v << 8) & 0x100f00f00f00f00full;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+    v = (v | v << 2) & 0x1249249249249249ull;
+    return v;
+  };
+  return spread(x) | spread(y) << 1 | spread(z) << 2;
+}
+
 }  // namespace meshpipe

@@ -7,6 +7,7 @@
 #include <cstring>
 #include <memory>
 #include <string>
+#include <tuple>
 #include <typeinfo>
 #include <vector>
 
@@ -22,22 +23,50 @@ namespace meshpipe {
 /// internal properties and report `Other`.
 enum class PropertyType : uint8_t { Int, Float, Double, Vec2, Vec3, Vec4, Other };
 
+/// The value types of PropertyType, in its order: the one list that every dispatch over the
+/// value types (readers, writers, bindings) goes through.
+using PropertyValueTypes = std::tuple<int32_t, float, double, Vec2, Vec3, Vec4>;
+
+namespace detail {
+template <class T, size_t I = 0>
+constexpr PropertyType property_type_at() {
+  if constexpr (I == std::tuple_size_v<PropertyValueTypes>)
+    return PropertyType::Other;
+  else if constexpr (std::is_same_v<T, std::tuple_element_t<I, PropertyValueTypes>>)
+    return static_cast<PropertyType>(I);
+  else
+    return property_type_at<T, I + 1>();
+}
+template <size_t I, class Fn>
+bool visit_type_from(PropertyType t, Fn& fn) {
+  if constexpr (I == std::tuple_size_v<PropertyValueTypes>) {
+    return false;
+  } else {
+    if (static_cast<size_t>(t) == I) {
+      fn(std::tuple_element_t<I, PropertyValueTypes>{});
+      return true;
+    }
+    return visit_type_from<I + 1>(t, fn);
+  }
+}
+}  // namespace detail
+
+/// PropertyType of C++ type T (Other for types outside PropertyValueTypes).
 template <class T>
 constexpr PropertyType property_type_of() {
-  if constexpr (std::is_same_v<T, int32_t>)
-    return PropertyType::Int;
-  else if constexpr (std::is_same_v<T, float>)
-    return PropertyType::Float;
-  else if constexpr (std::is_same_v<T, double>)
-    return PropertyType::Double;
-  else if constexpr (std::is_same_v<T, Vec2>)
-    return PropertyType::Vec2;
-  else if constexpr (std::is_same_v<T, Vec3>)
-    return PropertyType::Vec3;
-  else if constexpr (std::is_same_v<T, Vec4>)
-    return PropertyType::Vec4;
-  else
-    return PropertyType::Other;
+  return detail::property_type_at<T>();
+}
+
+/// Calls fn(T{}) with the C++ value type of `t`; false (fn not called) for Other.
+template <class Fn>
+bool visit_property_type(PropertyType t, Fn&& fn) {
+  return detail::visit_type_from<0>(t, fn);
+}
+
+/// Calls fn(T{}) for every type of PropertyValueTypes, in order.
+template <class Fn>
+void for_each_property_type(Fn&& fn) {
+  std::apply([&](auto... v) { (fn(v), ...); }, PropertyValueTypes{});
 }
 
 /// The value a property element takes when none is given: zero for numbers and vectors (Eigen

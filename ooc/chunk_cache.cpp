@@ -78,21 +78,9 @@ std::string mib(uint64_t bytes) {
 
 /// Bytes of one value of a property type once decoded.
 uint64_t property_value_bytes(PropertyType t) {
-  switch (t) {
-    case PropertyType::Int:
-    case PropertyType::Float:
-      return 4;
-    case PropertyType::Double:
-      return 8;
-    case PropertyType::Vec2:
-      return 2 * sizeof(double);
-    case PropertyType::Vec3:
-      return 3 * sizeof(double);
-    case PropertyType::Vec4:
-      return 4 * sizeof(double);
-    default:
-      return 8;
-  }
+  uint64_t bytes = 8;  // (a type of its own: about a pointer's)
+  visit_property_type(t, [&](auto v) { bytes = sizeof(v); });
+  return bytes;
 }
 
 }  // namespace

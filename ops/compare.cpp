@@ -429,25 +429,16 @@ constexpr double kSampleBlock = 65536;
 /// `n` items in Morton (Z) order of `point(i)` in `box`, 21 bits an axis.
 template <class F>
 std::vector<uint32_t> spatial_order(size_t n, const BBox& box, F&& point) {
-  auto spread = [](uint64_t x) {  // the 21 bits of x at every third position
-    x &= 0x1fffff;
-    x = (x | x << 32) & 0x1f00000000ffffull;
-    x = (x | x << 16) & 0x1f0000ff0000ffull;
-    x = (x | x << 8) & 0x100f00f00f00f00full;
-    x = (x | x << 4) & 0x10c30c30c30c30c3ull;
-    x = (x | x << 2) & 0x1249249249249249ull;
-    return x;
-  };
   const Vec3 ext = box.max - box.min;
   std::vector<std::pair<uint64_t, uint32_t>> key(n);
   tbb::parallel_for(size_t(0), n, [&](size_t i) {
     const Vec3 p = point(i);
-    uint64_t c[3];
+    uint32_t c[3];
     for (int k = 0; k < 3; ++k) {
       const double t = ext[k] > 0 ? (p[k] - box.min[k]) / ext[k] : 0.0;
-      c[k] = uint64_t(std::clamp(t, 0.0, 1.0) * double(0x1fffff));
+      c[k] = uint32_t(std::clamp(t, 0.0, 1.0) * double(0x1fffff));
     }
-    key[i] = {spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2, uint32_t(i)};
+    key[i] = {morton_code(c[0], c[1], c[2]), uint32_t(i)};
   });
   std::sort(key.begin(), key.end());
   std::vector<uint32_t> out(n);

@@ -1616,14 +1616,6 @@ class Renumbering {
     const Vec3 ext = box.max - box.min;
     const double side = std::max({ext.x(), ext.y(), ext.z(), 1e-300});
     const double scale = double(g) / side;
-    auto spread = [](uint32_t x) {  // the bits of x (up to 10) at every third position
-      x &= 0x3ff;
-      x = (x | (x << 16)) & 0x030000ff;
-      x = (x | (x << 8)) & 0x0300f00f;
-      x = (x | (x << 4)) & 0x030c30c3;
-      x = (x | (x << 2)) & 0x09249249;
-      return x;
-    };
     tbb::parallel_for(tbb::blocked_range<uint32_t>(0, nv, 16384),
                       [&](const tbb::blocked_range<uint32_t>& r) {
                         for (uint32_t v = r.begin(); v != r.end(); ++v) {
@@ -1633,7 +1625,7 @@ class Renumbering {
                             const double d = (points[v][k] - box.min[k]) * scale;
                             c[k] = d > 0 ? (d < double(g - 1) ? uint32_t(d) : g - 1) : 0;
                           }
-                          cell[v] = spread(c[0]) | spread(c[1]) << 1 | spread(c[2]) << 2;
+                          cell[v] = uint32_t(morton_code(c[0], c[1], c[2]));  // < 2^21
                         }
                       });
     const size_t n_cells = size_t(1) << (3 * bits);

@@ -32,22 +32,7 @@ const char* kind_word(ElementKind k) {
 /// Calls fn(T{}) with the C++ value type of `t`.
 template <class Fn>
 void with_type(PropertyType t, Fn&& fn) {
-  switch (t) {
-    case PropertyType::Int:
-      return fn(int32_t{});
-    case PropertyType::Float:
-      return fn(float{});
-    case PropertyType::Double:
-      return fn(double{});
-    case PropertyType::Vec2:
-      return fn(Vec2{});
-    case PropertyType::Vec3:
-      return fn(Vec3{});
-    case PropertyType::Vec4:
-      return fn(Vec4{});
-    default:
-      throw py::type_error("unsupported property type");
-  }
+  if (!visit_property_type(t, fn)) throw py::type_error("unsupported property type");
 }
 
 /// Calls fn(H{}) with the handle type of `k`.
@@ -467,12 +452,7 @@ void bind_family(py::class_<PyChunked>& c) {
 
 template <class H>
 void bind_kind_families(py::class_<PyChunked>& c) {
-  bind_family<H, int32_t>(c);
-  bind_family<H, float>(c);
-  bind_family<H, double>(c);
-  bind_family<H, Vec2>(c);
-  bind_family<H, Vec3>(c);
-  bind_family<H, Vec4>(c);
+  for_each_property_type([&](auto v) { bind_family<H, decltype(v)>(c); });
 }
 
 std::vector<std::string> property_names(const PyChunked& m, const std::string& kind) {

@@ -12,23 +12,11 @@ py::object get_any(const HalfedgeMesh& m, const std::string& name) {
   if (is_internal_name(name)) return py::none();
   auto a = KindProps<H>::container(m).find(name);
   if (!a) return py::none();
-  switch (a->type()) {
-    case PropertyType::Int:
-      return py::cast(KindProps<H>::template get<int32_t>(m, name));
-    case PropertyType::Float:
-      return py::cast(KindProps<H>::template get<float>(m, name));
-    case PropertyType::Double:
-      return py::cast(KindProps<H>::template get<double>(m, name));
-    case PropertyType::Vec2:
-      return py::cast(KindProps<H>::template get<Vec2>(m, name));
-    case PropertyType::Vec3:
-      return py::cast(KindProps<H>::template get<Vec3>(m, name));
-    case PropertyType::Vec4:
-      return py::cast(KindProps<H>::template get<Vec4>(m, name));
-    case PropertyType::Other:
-      break;
-  }
-  return py::none();
+  py::object out = py::none();
+  visit_property_type(a->type(), [&](auto v) {
+    out = py::cast(KindProps<H>::template get<decltype(v)>(m, name));
+  });
+  return out;
 }
 
 template <class H>

@@ -183,28 +183,9 @@ std::vector<uint8_t> encode_chunk(const Chunk& chunk, uint64_t* raw_bytes) {
       uint8_t comps = 0;
       property_layout(a->type(), &st, &comps);
       const std::string name = property_section_name(k, a->name());
-      switch (a->type()) {
-        case PropertyType::Int:
-          encode_property<int32_t>(w, name, *a, st, comps);
-          break;
-        case PropertyType::Float:
-          encode_property<float>(w, name, *a, st, comps);
-          break;
-        case PropertyType::Double:
-          encode_property<double>(w, name, *a, st, comps);
-          break;
-        case PropertyType::Vec2:
-          encode_property<Vec2>(w, name, *a, st, comps);
-          break;
-        case PropertyType::Vec3:
-          encode_property<Vec3>(w, name, *a, st, comps);
-          break;
-        case PropertyType::Vec4:
-          encode_property<Vec4>(w, name, *a, st, comps);
-          break;
-        default:
-          break;
-      }
+      visit_property_type(a->type(), [&](auto v) {
+        encode_property<decltype(v)>(w, name, *a, st, comps);
+      });
     }
 
   const std::string meta_json = file_metadata_to_json(m.metadata());
