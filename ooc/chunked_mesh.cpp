@@ -393,34 +393,29 @@ uint64_t ChunkedMesh::largest_chunk_faces() const {
   return biggest;
 }
 
-void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
-                                 const ProgressFn& progress, uint64_t task_bytes) const {
+void ChunkedMesh::run_over_chunks(const std::function<void(uint32_t)>& body,
+                                  const ProgressFn& progress, uint64_t task_bytes) const {
   ParallelOptions o;
   o.task_bytes = task_bytes;
   o.thread_cap = [this] { return chunk_concurrency(*this, impl_->cache.get()); };
   o.progress = progress;
-  run_parallel(
-      impl_->store ? &memory_budget() : nullptr, "chunks", static_cast<uint32_t>(n_chunks()),
-      [&](uint32_t c) {
-        Pin p = pin(c);
-        fn(*p);
-      },
-      o);
+  run_parallel(impl_->store ? &memory_budget() : nullptr, "chunks",
+               static_cast<uint32_t>(n_chunks()), body, o);
+}
+
+void ChunkedMesh::for_each_chunk(const std::function<void(const Chunk&)>& fn,
+                                 const ProgressFn& progress, uint64_t task_bytes) const {
+  run_over_chunks([&](uint32_t c) { fn(*pin(c)); }, progress, task_bytes);
 }
 
 void ChunkedMesh::for_each_chunk_mut(const std::function<void(Chunk&)>& fn,
                                      const ProgressFn& progress, uint64_t task_bytes) {
-  ParallelOptions o;
-  o.task_bytes = task_bytes;
-  o.thread_cap = [this] { return chunk_concurrency(*this, impl_->cache.get()); };
-  o.progress = progress;
-  run_parallel(
-      impl_->store ? &memory_budget() : nullptr, "chunks", static_cast<uint32_t>(n_chunks()),
+  run_over_chunks(
       [&](uint32_t c) {
         Pin p = pin(c);
         fn(p.mutable_chunk());
       },
-      o);
+      progress, task_bytes);
 }
 
 void ChunkedMesh::commit() {

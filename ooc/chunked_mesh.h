@@ -204,6 +204,9 @@ class ChunkedMesh {
   void for_each_face(const std::function<void(Face)>& fn) const;
 
  private:
+  /// body(c) for every chunk id through run_parallel, as for_each_chunk.
+  void run_over_chunks(const std::function<void(uint32_t)>& body, const ProgressFn& progress,
+                       uint64_t task_bytes) const;
   struct Impl;
   explicit ChunkedMesh(std::unique_ptr<Impl> impl);
   std::unique_ptr<Impl> impl_;
