@@ -6,14 +6,11 @@
 // (an LRU scanned in order never hits), so it is then kept to a couple of chunks.
 #include "ooc/export.h"
 
-#ifdef __GLIBC__
-#include <malloc.h>
-#endif
-
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
 
+#include "core/memory.h"
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
 #include "ooc/store/store.h"
@@ -21,14 +18,6 @@
 namespace meshpipe {
 
 namespace {
-
-/// Hands freed heap memory back to the system: glibc keeps freed blocks in the middle of its
-/// heaps resident, which would count against the budget in the next pass.
-void give_back_memory() {
-#ifdef __GLIBC__
-  malloc_trim(0);
-#endif
-}
 
 int total_components(const std::vector<AttributeSpec>& specs) {
   int n = 0;
@@ -144,7 +133,7 @@ ExportReport export_store(const std::string& store_path, const std::string& out,
     std::vector<uint32_t>().swap(ids);
     std::vector<double>().swap(pos);
     std::vector<std::vector<double>>().swap(attrs);
-    give_back_memory();
+    release_free_memory();
 
     // Pass 2: faces, with seam copies mapped to their owner's output index.
     uint64_t face_first = 0;

@@ -37,9 +37,6 @@
 #include <tbb/parallel_pipeline.h>
 #include <tbb/task_arena.h>
 #include <unistd.h>
-#ifdef __GLIBC__
-#include <malloc.h>
-#endif
 
 #include <algorithm>
 #include <array>
@@ -93,13 +90,6 @@ constexpr uint32_t kMatchBins = 4096;
 template <class V>
 void release(V& v) {
   V().swap(v);
-}
-
-/// Hands memory that was freed back to the system (see the top of the file).
-void give_back_memory() {
-#ifdef __GLIBC__
-  malloc_trim(0);
-#endif
 }
 
 /// A buffered sequential writer of a temporary file.
@@ -766,7 +756,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
   bool created_store = false;
   auto lap_start = std::chrono::steady_clock::now();
   auto lap = [&](const char* name) {
-    give_back_memory();  // what this pass freed is not there for the next one otherwise
+    release_free_memory();  // what this pass freed is not there for the next one otherwise
     const auto now = std::chrono::steady_clock::now();
     rep.pass_seconds.emplace_back(name, std::chrono::duration<double>(now - lap_start).count());
     lap_start = now;
@@ -1148,7 +1138,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
           spill_at[c] = {spill.bytes(), bytes.size()};
           spill.write(bytes.data(), bytes.size());
         }
-        if (current_rss_bytes() > trim_above) give_back_memory();
+        if (current_rss_bytes() > trim_above) release_free_memory();
         tick(0.55, 0.2);
       });
     });
@@ -1214,7 +1204,7 @@ ImportReport import_mesh(const std::string& input, const std::string& store_path
           release(seams[c].twin_chunk);
           release(seams[c].twin_halfedge);
         }
-        give_back_memory();
+        release_free_memory();
       }
     }
     tables.close();
