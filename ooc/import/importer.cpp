@@ -54,11 +54,12 @@
 #include "core/memory.h"
 #include "core/mesh_builder.h"
 #include "ooc/chunk_cache.h"
-#include "ooc/store/chunk_codec.h"
+#include "ooc/exec.h"
 #include "ooc/io/mesh_io.h"
 #include "ooc/io/paged_file.h"
 #include "ooc/io/publish.h"
 #include "ooc/seam_match.h"
+#include "ooc/store/chunk_codec.h"
 #include "ooc/store/store.h"
 
 namespace fs = std::filesystem;
@@ -729,602 +730,691 @@ SeamTable merge_seam_tables(std::vector<SeamTable>& parts) {
   return t;
 }
 
+/// One import: the passes one after the other (run() reads like their list), each a method
+/// that leaves what the next ones need in the members.
+class Import {
+ public:
+  Import(const std::string& input, const std::string& store_path, const ImportOptions& opt)
+      : input(input), store_path(store_path), opt(opt) {
+    if (fs::exists(store_path))
+      throw InvalidArgument(store_path + ": exists already; choose a new store name");
+    remove_stale_partials(store_path);  // what killed imports into this name left behind
+    // The store is built under a partial name and renamed into place once committed: a killed
+    // import leaves no store that looks finished (nor one that blocks the next import).
+    partial_store = partial_path(store_path);
+    budget = opt.memory_budget ? opt.memory_budget : default_memory_budget();
+    rss_at_start = current_rss_bytes();
+    chunk_faces = std::max<uint32_t>(opt.chunk_faces, 64);
+    partial_tmp = opt.tmp_dir.empty() ? partial_path(store_path, "import-tmp") : "";
+    tmp = opt.tmp_dir.empty() ? partial_tmp : opt.tmp_dir;
+    static std::atomic<uint64_t> import_counter{0};
+    tmp +=
+        "/meshpipe-import-" + std::to_string(::getpid()) + "-" + std::to_string(import_counter++);
+    hw = max_threads();
+  }
+
+  ImportReport run() {
+    try {
+      fs::create_directories(tmp);
+      spool_input();
+      lap("spool");
+      partition();
+      lap("sample");
+      route();
+      lap("route");
+      build_chunks();
+      lap("build");
+      match_seams();
+      lap("match");
+      write_chunks();
+      lap("write");
+      store->commit();
+      publish(partial_store, store_path);
+      created_store = false;  // published: from here on, an error must not remove it
+      rep.temp_bytes = temp_bytes;
+      std::error_code ec;
+      fs::remove_all(tmp, ec);
+      if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
+      if (opt.progress) opt.progress(1.0);
+    } catch (...) {
+      std::error_code ec;
+      fs::remove_all(tmp, ec);
+      if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
+      if (created_store) fs::remove_all(partial_store, ec);
+      throw;
+    }
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    rep.peak_rss_bytes = peak_rss_bytes();
+    return rep;
+  }
+
+ private:
+  /// Pass 1: the reader streams vertex and face records into temporary files.
+  void spool_input();
+  /// Pass 2: a uniform sample of face centroids builds the kd-tree of the chunks.
+  void partition();
+  /// Pass 3: every face to its leaf's bucket; each vertex's first leaf and whether another
+  /// uses it (a seam vertex); unreferenced vertices to the leaf containing them.
+  void route();
+  /// Pass 4: each leaf built into a chunk, in parallel within the budget; its seam records
+  /// written out; the chunk kept for the write pass or spilled encoded.
+  void build_chunks();
+  /// Pass 5: seam vertex copies and border twins matched, one range of global ids at a time.
+  void match_seams();
+  /// Pass 6: the seam tables attached and the chunks written; the manifest filled.
+  void write_chunks();
+  /// Builds leaf `c` from its bucket into a chunk; fills its summary and its seam records.
+  std::unique_ptr<Chunk> build_leaf(uint32_t c, LeafScratch& s, LeafSummary& summary,
+                                    SeamRecords& seam);
+
+  void report(double f) {
+    if (opt.progress && !opt.progress(std::min(1.0, f))) throw Cancelled();
+  }
+  /// Ends a pass: what it freed goes back (it is not there for the next one otherwise).
+  void lap(const char* name) {
+    release_free_memory();
+    const auto now = std::chrono::steady_clock::now();
+    rep.pass_seconds.emplace_back(name, std::chrono::duration<double>(now - lap_start).count());
+    lap_start = now;
+  }
+  /// One more leaf done in a parallel pass spanning [base, base + span] of the progress.
+  void tick(double base, double span) {
+    const uint64_t d = ++done;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    if (opt.progress && !opt.progress(base + span * double(d) / double(L))) cancel = true;
+  }
+
+  // the run
+  const std::string input, store_path;
+  const ImportOptions& opt;
+  const std::chrono::steady_clock::time_point t0 = std::chrono::steady_clock::now();
+  std::chrono::steady_clock::time_point lap_start = t0;
+  std::string partial_store, partial_tmp, tmp;
+  uint64_t budget = 0, rss_at_start = 0;
+  uint32_t chunk_faces = 0;
+  int hw = 1;
+  ImportReport rep;
+  bool created_store = false;
+  uint64_t temp_bytes = 0;
+  // spool
+  std::unique_ptr<SpoolSink> spool;
+  StreamHeader header;
+  uint64_t nv = 0, nf = 0;
+  size_t rec = 0, fcomp = 0, ccomp = 0, ib = 0;
+  std::string vpath, fpath;
+  int route_threads = 1, tokens = 2;
+  size_t batch_bytes = 0;
+  // partition
+  KdTree tree;
+  uint32_t L = 0;
+  // route
+  std::string lpath;
+  std::unique_ptr<Buckets> buckets;
+  // build
+  std::unique_ptr<Store> store;
+  std::unique_ptr<ReadFd> vfile, lfile, bfile;
+  int conc = 1;
+  std::unique_ptr<tbb::task_arena> arena;
+  std::vector<LeafSummary> summaries;
+  std::vector<std::unique_ptr<Chunk>> kept;
+  std::atomic<uint64_t> kept_bytes{0}, done{0};
+  std::unique_ptr<SeqWriter> spill, records;
+  std::vector<std::pair<uint64_t, uint64_t>> spill_at, records_at;
+  uint64_t bin_width = 1;
+  std::vector<uint64_t> match_cost;
+  std::mutex progress_mutex;
+  std::atomic<bool> cancel{false};
+  // match
+  std::unique_ptr<SeqWriter> tables;
+  std::vector<std::vector<std::pair<uint64_t, uint64_t>>> tables_at;
+  uint64_t distinct_seam = 0, matched = 0;
+};
+
+void Import::spool_input() {
+  spool = std::make_unique<SpoolSink>(tmp);
+  {
+    ReadOptions ro = opt.read;
+    ro.progress = [&](double f) {
+      report(0.3 * f);
+      return true;
+    };
+    rep.read = read_stream(input, *spool, ro);
+  }
+  header = spool->header;
+  nv = spool->n_vertices;
+  nf = spool->n_faces;
+  rep.input_vertices = nv;
+  rep.input_faces = nf;
+  rec = spool->record_doubles * sizeof(double);
+  fcomp = spool->fcomp;
+  ccomp = spool->ccomp;
+  ib = spool->index_bytes;
+  vpath = tmp + "/vertices.bin";
+  fpath = tmp + "/faces.bin";
+  temp_bytes = spool->vfile.bytes() + spool->ffile.bytes();
+  // Face records are read in batches of this many bytes; routing has `tokens` in flight.
+  route_threads = hw;
+  tokens = 2 * route_threads;
+  batch_bytes =
+      static_cast<size_t>(std::clamp<uint64_t>(budget / 16 / tokens, 256 << 10, 16 << 20));
+}
+
+void Import::partition() {
+  {
+    const uint64_t expected_leaves = std::max<uint64_t>(1, (nf + chunk_faces - 1) / chunk_faces);
+    uint64_t want = std::min<uint64_t>(nf, std::max<uint64_t>(4096, 256 * expected_leaves));
+    // The sample grows with the input: it may take B/32 (which caps it only beyond about
+    // a billion faces at a 1 GiB budget).
+    want = std::min<uint64_t>(want, std::max<uint64_t>(4096, budget / 32 / 12));
+    const uint64_t step = std::max<uint64_t>(1, want ? nf / want : 1);
+    std::vector<Eigen::Vector3f> sample;
+    sample.reserve(nf / step + 1);
+    PagedFile pos(vpath, kPage, std::max<uint64_t>(kPage, budget / 4), false);
+    FaceReader fr(fpath, ib, fcomp, ccomp, nf);
+    FaceBatchBuf b;
+    while (fr.next(b, batch_bytes)) {
+      for (uint64_t i = (b.first + step - 1) / step * step; i < b.first + b.count(); i += step)
+        sample.push_back(centroid(pos, rec, b, i - b.first));
+      report(0.3 + 0.05 * double(b.first + b.count()) / double(nf));
+    }
+    if (sample.empty()) sample.push_back(Eigen::Vector3f::Zero());
+    tree.build(sample, double(nf) / double(sample.size()), double(chunk_faces));
+  }
+  L = tree.leaves;
+}
+
+void Import::route() {
+  // A pipeline: read a batch of face records (serial), find each face's leaf (parallel, each
+  // task with its own vertex page cache), then mark the vertices' leaves and append the
+  // faces to their buckets in file order (serial), which keeps the buckets independent of
+  // scheduling.
+  lpath = tmp + "/vertex_leaf.bin";
+  // Blocks of B/8 in all; small ones only for many leaves (billions of faces).
+  const size_t block = std::clamp<size_t>(budget / 8 / L, 1024, 1 << 20);
+  buckets = std::make_unique<Buckets>(tmp + "/buckets->bin", L, block);
+  {
+    tbb::task_arena route_arena(route_threads);
+    Pool<PagedFile> pos_caches([&] {
+      return std::make_unique<PagedFile>(
+          vpath, kPage, std::max<uint64_t>(kPage, budget / 4 / route_threads), false);
+    });
+    PagedFile leafs(lpath, kPage, std::max<uint64_t>(kPage, budget / 8), true);
+    FaceReader fr(fpath, ib, fcomp, ccomp, nf);
+    // Batch slots, used round robin: the last stage is serial in order, so when batch
+    // k + tokens enters, batch k has left the pipeline.
+    std::vector<FaceBatchBuf> slots(tokens);
+    uint64_t next_slot = 0;
+    auto read_batch = [&](tbb::flow_control& fc) -> FaceBatchBuf* {
+      FaceBatchBuf* b = &slots[next_slot++ % slots.size()];
+      if (!fr.next(*b, batch_bytes)) {
+        fc.stop();
+        return nullptr;
+      }
+      return b;
+    };
+    auto find_leaves = [&](FaceBatchBuf* b) {
+      auto pos = pos_caches.take();
+      std::vector<uint64_t> tmp_idx;
+      b->leaf.resize(b->count());
+      for (size_t i = 0; i < b->count(); ++i)
+        b->leaf[i] = is_dropped(*b, i, tmp_idx) ? kDropped : tree.leaf(centroid(*pos, rec, *b, i));
+      return b;
+    };
+    auto append_faces = [&](FaceBatchBuf* b) {
+      for (size_t i = 0; i < b->count(); ++i) {
+        const uint32_t leaf = b->leaf[i];
+        // A dropped face marks no vertex as used by its leaf.
+        if (leaf == kDropped) {
+          ++rep.degenerate_faces;
+          continue;
+        }
+        const uint32_t n = b->arity(i);
+        for (uint32_t k = 0; k < n; ++k) {
+          const uint64_t v = b->index(i, k);
+          uint32_t e;
+          leafs.read(v * 4, 4, &e);
+          if (e == 0) {
+            e = leaf + 1;
+            leafs.write(v * 4, 4, &e);
+          } else if ((e & ~kMultiBit) != leaf + 1 && !(e & kMultiBit)) {
+            e |= kMultiBit;
+            leafs.write(v * 4, 4, &e);
+          }
+        }
+        buckets->append(leaf, b->record(i), b->record_bytes(i), true);
+      }
+      report(0.35 + 0.2 * double(b->first + b->count()) / double(std::max<uint64_t>(1, nf)));
+    };
+    using tbb::filter_mode;
+    route_arena.execute([&] {
+      tbb::parallel_pipeline(
+          tokens,
+          tbb::make_filter<void, FaceBatchBuf*>(filter_mode::serial_in_order, read_batch) &
+              tbb::make_filter<FaceBatchBuf*, FaceBatchBuf*>(filter_mode::parallel, find_leaves) &
+              tbb::make_filter<FaceBatchBuf*, void>(filter_mode::serial_in_order, append_faces));
+    });
+    release(slots);
+    pos_caches.clear();
+    // Unreferenced vertices go to the leaf that contains them.
+    ReadFd vr(vpath);
+    std::vector<char> vbuf;
+    const uint64_t per_read = std::max<uint64_t>(1, batch_bytes / rec);
+    for (uint64_t v0 = 0; v0 < nv; v0 += per_read) {
+      const uint64_t n = std::min(per_read, nv - v0);
+      vbuf.resize(n * rec);
+      vr.read(v0 * rec, n * rec, vbuf.data());
+      for (uint64_t k = 0; k < n; ++k) {
+        const uint64_t v = v0 + k;
+        uint32_t e;
+        leafs.read(v * 4, 4, &e);
+        if (e != 0) continue;
+        double p[3];
+        std::memcpy(p, vbuf.data() + k * rec, sizeof p);
+        const uint32_t leaf = tree.leaf(Eigen::Vector3f(float(p[0]), float(p[1]), float(p[2])));
+        char r[12];
+        const uint32_t zero = 0;
+        std::memcpy(r, &zero, 4);
+        std::memcpy(r + 4, &v, 8);
+        buckets->append(leaf, r, sizeof r, false);
+      }
+    }
+    leafs.flush();
+  }
+  // The paged file only holds pages that were written: give it one word per vertex.
+  fs::resize_file(lpath, nv * 4);
+  buckets->finish();
+  temp_bytes += buckets->bytes() + nv * 4;
+  fs::remove(fpath);  // routed: the face spool is no longer needed
+}
+
+std::unique_ptr<Chunk> Import::build_leaf(uint32_t c, LeafScratch& s, LeafSummary& summary,
+                                          SeamRecords& seam) {
+  buckets->read(c, *bfile, s.data);
+  s.offsets.assign(1, 0);
+  s.gidx.clear(), s.isolated.clear(), s.fattr.clear(), s.cattr.clear();
+  size_t at = 0;
+  while (at < s.data.size()) {
+    uint32_t arity;
+    std::memcpy(&arity, s.data.data() + at, 4);
+    at += 4;
+    if (arity == 0) {
+      uint64_t v;
+      std::memcpy(&v, s.data.data() + at, 8);
+      at += 8;
+      s.isolated.push_back(v);
+      continue;
+    }
+    const size_t base = s.gidx.size();
+    s.gidx.resize(base + arity);
+    if (ib == 8) {
+      std::memcpy(s.gidx.data() + base, s.data.data() + at, arity * 8);
+    } else {
+      for (uint32_t k = 0; k < arity; ++k) {
+        uint32_t v;
+        std::memcpy(&v, s.data.data() + at + 4 * k, 4);
+        s.gidx[base + k] = v;
+      }
+    }
+    at += arity * ib;
+    s.offsets.push_back(s.gidx.size());
+    const size_t fb = s.fattr.size(), cb = s.cattr.size();
+    s.fattr.resize(fb + fcomp);
+    if (fcomp) std::memcpy(s.fattr.data() + fb, s.data.data() + at, fcomp * 8);
+    at += fcomp * 8;
+    s.cattr.resize(cb + ccomp * arity);
+    if (ccomp) std::memcpy(s.cattr.data() + cb, s.data.data() + at, ccomp * arity * 8);
+    at += ccomp * arity * 8;
+  }
+  // Distinct vertex ids in ascending order, and each corner's local index. Ids of a chunk
+  // are usually close together: then a dense table over their range replaces sorting.
+  std::vector<uint64_t>& ids = s.ids;
+  ids.clear();
+  s.lidx.resize(s.gidx.size());
+  uint64_t lo = ~uint64_t(0), hi = 0;
+  for (uint64_t g : s.gidx) lo = std::min(lo, g), hi = std::max(hi, g);
+  for (uint64_t g : s.isolated) lo = std::min(lo, g), hi = std::max(hi, g);
+  const size_t n_refs = s.gidx.size() + s.isolated.size();
+  if (n_refs > 0 && hi - lo < 16 * uint64_t(n_refs) + 1024) {
+    s.dense.assign(hi - lo + 1, 0);
+    for (uint64_t g : s.gidx) s.dense[g - lo] = 1;
+    for (uint64_t g : s.isolated) s.dense[g - lo] = 1;
+    for (uint64_t k = 0; k < s.dense.size(); ++k)
+      if (s.dense[k]) {
+        s.dense[k] = static_cast<uint32_t>(ids.size());
+        ids.push_back(lo + k);
+      }
+    for (size_t i = 0; i < s.gidx.size(); ++i) s.lidx[i] = s.dense[s.gidx[i] - lo];
+  } else {
+    ids.assign(s.gidx.begin(), s.gidx.end());
+    ids.insert(ids.end(), s.isolated.begin(), s.isolated.end());
+    std::sort(ids.begin(), ids.end());
+    ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+    for (size_t i = 0; i < s.gidx.size(); ++i)
+      s.lidx[i] = std::lower_bound(ids.begin(), ids.end(), s.gidx[i]) - ids.begin();
+  }
+  s.vrec.resize(ids.size() * rec);
+  gather_records(*vfile, ids, rec, s.vrec.data(), s.page);
+  s.lflag.resize(ids.size());
+  gather_records(*lfile, ids, 4, reinterpret_cast<char*>(s.lflag.data()), s.page);
+
+  auto chunk = std::make_unique<Chunk>(c);
+  MeshBuilder mb(chunk->mesh);
+  StreamHeader h = header;
+  h.vertex_count = ids.size();
+  h.face_count = s.offsets.size() - 1;
+  mb.begin(h);
+  {
+    VertexBatch vb;
+    vb.count = ids.size();
+    s.pos.resize(3 * ids.size());
+    s.vattr.resize(header.metadata.vertex_attributes.size());
+    const double* r = reinterpret_cast<const double*>(s.vrec.data());
+    for (size_t i = 0; i < ids.size(); ++i)
+      std::memcpy(&s.pos[3 * i], r + i * spool->record_doubles, 24);
+    size_t k = 3;
+    for (size_t a = 0; a < s.vattr.size(); ++a) {
+      const int cc = header.metadata.vertex_attributes[a].components;
+      s.vattr[a].resize(cc * ids.size());
+      for (size_t i = 0; i < ids.size(); ++i)
+        std::memcpy(&s.vattr[a][cc * i], r + i * spool->record_doubles + k, cc * 8);
+      k += cc;
+      vb.attributes.push_back(s.vattr[a].data());
+    }
+    vb.positions = s.pos.data();
+    mb.vertices(vb);
+  }
+  {
+    FaceBatch fb;
+    fb.count = s.offsets.size() - 1;
+    fb.offsets = s.offsets.data();
+    fb.indices = s.lidx.data();
+    size_t k = 0;
+    s.fattr_split.resize(header.metadata.face_attributes.size());
+    for (size_t a = 0; a < s.fattr_split.size(); ++a) {
+      const int cc = header.metadata.face_attributes[a].components;
+      s.fattr_split[a].resize(cc * fb.count);
+      for (size_t f = 0; f < fb.count; ++f)
+        std::memcpy(&s.fattr_split[a][cc * f], &s.fattr[f * fcomp + k], cc * 8);
+      k += cc;
+      fb.attributes.push_back(s.fattr_split[a].data());
+    }
+    k = 0;
+    s.cattr_split.resize(header.metadata.corner_attributes.size());
+    const uint64_t corners = s.offsets.back();
+    for (size_t a = 0; a < s.cattr_split.size(); ++a) {
+      const int cc = header.metadata.corner_attributes[a].components;
+      s.cattr_split[a].resize(cc * corners);
+      for (size_t f = 0; f < fb.count; ++f) {
+        const uint64_t o = s.offsets[f], n = s.offsets[f + 1] - o;
+        // cattr holds, per face, ccomp values per corner grouped by attribute.
+        const double* src = &s.cattr[o * ccomp];
+        for (uint64_t i = 0; i < n; ++i)
+          std::memcpy(&s.cattr_split[a][cc * (o + i)], src + k * n + cc * i, cc * 8);
+      }
+      k += cc;
+      fb.corner_attributes.push_back(s.cattr_split[a].data());
+    }
+    mb.faces(fb);
+  }
+  {
+    std::vector<uint8_t> keep(ids.size());
+    for (size_t i = 0; i < ids.size(); ++i) keep[i] = (s.lflag[i] & kMultiBit) ? 1 : 0;
+    mb.set_keep_fans(std::move(keep));
+  }
+  mb.end(ReadStats{});
+  HalfedgeMesh& m = chunk->mesh;
+  chunk->global_ids.resize(m.vertices_size());
+  for (uint32_t i = 0; i < m.vertices_size(); ++i)
+    chunk->global_ids[i] = i < ids.size() ? ids[i] : local_global_id(c, i);
+  summary.build = mb.report();
+  summary.edges = m.n_edges();
+  for (Edge e : m.edges()) summary.boundary_edges += m.is_boundary(e);
+  seam = collect_seam_records(
+      *chunk, [&](uint32_t v) { return v < ids.size() && (s.lflag[v] & kMultiBit); });
+  summary.memory_bytes = chunk->memory_bytes();
+  return chunk;
+}
+
+void Import::build_chunks() {
+  store = std::make_unique<Store>(Store::create(partial_store));
+  created_store = true;
+  vfile = std::make_unique<ReadFd>(vpath);
+  lfile = std::make_unique<ReadFd>(lpath);
+  bfile = std::make_unique<ReadFd>(buckets->path());
+  // Leaves built at once: as many as fit half the budget (at least one), each charged
+  // kBuildBytesPerFace for the faces of the largest leaf.
+  uint64_t max_leaf_faces = 1;
+  for (uint32_t c = 0; c < L; ++c) max_leaf_faces = std::max(max_leaf_faces, buckets->faces(c));
+  const uint64_t leaf_bytes = max_leaf_faces * kBuildBytesPerFace;
+  conc = static_cast<int>(std::clamp<uint64_t>(budget / 2 / leaf_bytes, 1, hw));
+  // Chunks built now are kept for the write pass while they fit a quarter of the budget, and
+  // what the leaves being built leave of three quarters (the last quarter: buffers, and the
+  // least room a match range gets); the others are spilled (encoded) to disk rather than
+  // built again. Keeping more saves little: spilling costs an encoding and a decoding, a
+  // fraction of a chunk's build.
+  const uint64_t kept_room = budget - budget / 4, building = uint64_t(conc) * leaf_bytes;
+  const uint64_t kept_limit = std::min(budget / 4, kept_room > building ? kept_room - building : 0);
+  // RSS above which freed memory is handed back after a leaf: the charged working set stays
+  // below it, so RSS above it is freed memory that glibc keeps. Not lower: handing memory
+  // back costs page faults when the next leaf allocates it again. (What the process held
+  // before the import, its code and libraries included, is not the budget's.)
+  const uint64_t trim_above = rss_at_start + budget - budget / 16;
+  arena = std::make_unique<tbb::task_arena>(conc);
+  summaries.resize(L);
+  kept.resize(L);
+  spill = std::make_unique<SeqWriter>(tmp + "/spill.bin");
+  records = std::make_unique<SeqWriter>(tmp + "/seam_records.bin");
+  std::mutex spill_mutex, records_mutex;
+  spill_at.assign(L, {0, 0});
+  records_at.assign(L, {0, 0});
+  // Match cost of the seam records per bin of global ids, to cut the match ranges.
+  bin_width = std::max<uint64_t>(1, (nv + kMatchBins - 1) / kMatchBins);
+  match_cost.assign(kMatchBins, 0);
+  Pool<LeafScratch> scratch([] { return std::make_unique<LeafScratch>(); });
+  arena->execute([&] {
+    tbb::parallel_for(uint32_t(0), L, [&](uint32_t c) {
+      if (cancel) return;
+      auto s = scratch.take();
+      SeamRecords seam;
+      auto chunk = build_leaf(c, *s, summaries[c], seam);
+      put_seam_records(seam, s->blob);
+      {
+        std::lock_guard<std::mutex> lock(records_mutex);
+        records_at[c] = {records->bytes(), s->blob.size()};
+        records->write(s->blob.data(), s->blob.size());
+        auto bin = [&](uint64_t g) { return std::min<uint64_t>(g / bin_width, kMatchBins - 1); };
+        for (auto& v : seam.vertices) match_cost[bin(v.second)] += kVertexMatchBytes;
+        for (auto& b : seam.borders) match_cost[bin(b.a)] += kBorderMatchBytes;
+      }
+      release(seam.vertices);
+      release(seam.borders);
+      const uint64_t b = summaries[c].memory_bytes;
+      if (kept_bytes.fetch_add(b) + b <= kept_limit) {
+        kept[c] = std::move(chunk);
+      } else {
+        kept_bytes.fetch_sub(b);
+        // Spill the built chunk (encoded, compressed) instead of building it again.
+        std::vector<uint8_t> bytes = encode_chunk(*chunk);
+        chunk.reset();
+        std::lock_guard<std::mutex> lock(spill_mutex);
+        spill_at[c] = {spill->bytes(), bytes.size()};
+        spill->write(bytes.data(), bytes.size());
+      }
+      if (current_rss_bytes() > trim_above) release_free_memory();
+      tick(0.55, 0.2);
+    });
+  });
+  if (cancel) throw Cancelled();
+  scratch.clear();
+  spill->close();
+  records->close();
+  temp_bytes += spill->bytes() + records->bytes();
+}
+
+void Import::match_seams() {
+  // A range holds the records whose global id (a border: its lower endpoint) falls in it:
+  // every copy of a seam vertex and every record of a border is in the same range, so each
+  // range is matched alone. Ranges are cut from the histogram so that each one's match
+  // fits what the kept chunks leave of the budget (less an eighth for buffers).
+  const uint64_t match_avail = budget - budget / 8;
+  const uint64_t match_room =
+      std::max<uint64_t>(budget / 8, kept_bytes < match_avail ? match_avail - kept_bytes : 0);
+  std::vector<std::pair<uint64_t, uint64_t>> ranges;  // [lo, hi) of global ids
+  {
+    uint64_t lo = 0, cost = 0;
+    for (uint32_t k = 0; k < kMatchBins; ++k) {
+      if (cost > 0 && cost + match_cost[k] > match_room) {
+        ranges.emplace_back(lo, k * bin_width);
+        lo = k * bin_width;
+        cost = 0;
+      }
+      cost += match_cost[k];
+    }
+    ranges.emplace_back(lo, ~uint64_t(0));
+  }
+  rep.match_ranges = ranges.size();
+  SeamMatchStats match_stats;
+  tables = std::make_unique<SeqWriter>(tmp + "/seam_tables.bin");
+  tables_at.assign(L, {});
+  {
+    const ReadFd rfile(records->path());
+    std::vector<char> blob;
+    for (auto [lo, hi] : ranges) {
+      std::vector<SeamRecords> part(L);
+      for (uint32_t c = 0; c < L; ++c) {
+        blob.resize(records_at[c].second);
+        rfile.read(records_at[c].first, blob.size(), blob.data());
+        get_seam_records(blob, rfile.path(), records_at[c].first, c, lo, hi, part[c]);
+      }
+      SeamMatchStats st;
+      std::vector<SeamTable> seams = meshpipe::match_seams(part, &st);
+      release(part);
+      match_stats.seam_vertices += st.seam_vertices;
+      match_stats.matched_borders += st.matched_borders;
+      match_stats.unmatched_borders += st.unmatched_borders;
+      for (uint32_t c = 0; c < L; ++c) {
+        if (seams[c].n_seam_vertices() == 0 && seams[c].n_border_halfedges() == 0) continue;
+        put_seam_table(seams[c], blob);
+        tables_at[c].emplace_back(tables->bytes(), blob.size());
+        tables->write(blob.data(), blob.size());
+        release(seams[c].vertex_local);  // as we go: these add up over thousands of chunks
+        release(seams[c].vertex_global);
+        release(seams[c].vertex_owner);
+        release(seams[c].copy_offsets);
+        release(seams[c].copy_chunks);
+        release(seams[c].border_halfedge);
+        release(seams[c].twin_chunk);
+        release(seams[c].twin_halfedge);
+      }
+      release_free_memory();
+    }
+  }
+  tables->close();
+  temp_bytes += tables->bytes();
+  rep.unmatched_borders = match_stats.unmatched_borders;
+  distinct_seam = match_stats.seam_vertices;
+  matched = match_stats.matched_borders;
+}
+
+void Import::write_chunks() {
+  const ReadFd sfile(spill->path()), tfile(tables->path());
+  Manifest& man = store->staged();
+  man.chunks.resize(L);
+  for (uint32_t c = 0; c < L; ++c) man.chunks[c].id = c;
+  done = 0;
+  std::atomic<uint64_t> sum_edges{0}, sum_boundary{0}, owned_v{0}, faces{0};
+  std::mutex minmax;
+  rep.min_chunk_faces = ~uint64_t(0);
+  arena->execute([&] {
+    tbb::parallel_for(uint32_t(0), L, [&](uint32_t c) {
+      if (cancel) return;
+      std::unique_ptr<Chunk> chunk;
+      if (kept[c]) {
+        chunk = std::move(kept[c]);
+      } else {
+        std::vector<uint8_t> bytes(spill_at[c].second);
+        sfile.read(spill_at[c].first, bytes.size(), bytes.data());
+        chunk = std::make_unique<Chunk>(decode_chunk(std::move(bytes), sfile.path(), c));
+      }
+      {
+        std::vector<SeamTable> parts;
+        std::vector<char> blob;
+        for (auto [at, n] : tables_at[c]) {
+          blob.resize(n);
+          tfile.read(at, n, blob.data());
+          parts.push_back(get_seam_table(blob, tfile.path(), at, c));
+        }
+        chunk->seams = merge_seam_tables(parts);
+      }
+      ChunkInfo info = store->write_chunk(*chunk);
+      uint64_t own = 0;
+      for (Vertex v : chunk->mesh.vertices()) own += chunk->owns(v);
+      owned_v += own;
+      faces += chunk->mesh.n_faces();
+      sum_edges += summaries[c].edges;
+      sum_boundary += summaries[c].boundary_edges;
+      {
+        std::lock_guard<std::mutex> lock(minmax);
+        rep.min_chunk_faces = std::min<uint64_t>(rep.min_chunk_faces, chunk->mesh.n_faces());
+        rep.max_chunk_faces = std::max<uint64_t>(rep.max_chunk_faces, chunk->mesh.n_faces());
+        rep.bytes_on_disk += info.file_bytes;
+        rep.raw_bytes += info.raw_bytes;
+      }
+      tick(0.75, 0.24);
+    });
+  });
+  if (cancel) throw Cancelled();
+
+  for (auto& s : summaries) {
+    rep.degenerate_faces += s.build.degenerate_faces;  // none left after routing
+    rep.nonmanifold_edges += s.build.nonmanifold_edges;
+    rep.split_vertices += s.build.split_vertices;
+  }
+  rep.chunks = L;
+  rep.vertices = owned_v;
+  rep.faces = faces;
+  rep.seam_vertices = distinct_seam;
+  rep.border_edges = matched;
+  rep.edges = sum_edges - matched;
+  rep.boundary_edges = sum_boundary - 2 * matched;
+  if (L == 0) rep.min_chunk_faces = 0;
+
+  man.precision = header.precision;
+  man.bbox = spool->bbox;
+  man.vertices = rep.vertices;
+  man.faces = rep.faces;
+  man.edges = rep.edges;
+  man.boundary_edges = rep.boundary_edges;
+  man.seam_vertices = rep.seam_vertices;
+  man.source = header.metadata;
+  man.partition = tree.nodes;
+  man.import_report = {{"input_vertices", nv},
+                       {"input_faces", nf},
+                       {"degenerate_faces", rep.degenerate_faces},
+                       {"nonmanifold_edges", rep.nonmanifold_edges},
+                       {"split_vertices", rep.split_vertices},
+                       {"unmatched_borders", rep.unmatched_borders},
+                       {"skipped_faces", rep.read.skipped_faces},
+                       {"skipped_vertices", rep.read.skipped_vertices}};
+  if (L > 0) {
+    Chunk first = store->read_chunk(0);
+    auto add = [&](ElementKind k, const std::vector<std::string>& names,
+                   const PropertyContainer& pc) {
+      for (auto& n : names) man.properties.push_back({k, n, pc.find(n)->type()});
+    };
+    const HalfedgeMesh& m = first.mesh;
+    add(ElementKind::Vertex, m.vertex_properties(), m.vertex_property_container());
+    add(ElementKind::Halfedge, m.halfedge_properties(), m.halfedge_property_container());
+    add(ElementKind::Edge, m.edge_properties(), m.edge_property_container());
+    add(ElementKind::Face, m.face_properties(), m.face_property_container());
+  }
+}
+
 }  // namespace
 
 ImportReport import_mesh(const std::string& input, const std::string& store_path,
                          const ImportOptions& opt) {
-  const auto t0 = std::chrono::steady_clock::now();
-  if (fs::exists(store_path))
-    throw InvalidArgument(store_path + ": exists already; choose a new store name");
-  remove_stale_partials(store_path);  // what killed imports into this name left behind
-  // The store is built under a partial name and renamed into place once committed: a killed
-  // import leaves no store that looks finished (nor one that blocks the next import).
-  const std::string partial_store = partial_path(store_path);
-  const uint64_t budget = opt.memory_budget ? opt.memory_budget : default_memory_budget();
-  const uint64_t rss_at_start = current_rss_bytes();
-  const uint32_t chunk_faces = std::max<uint32_t>(opt.chunk_faces, 64);
-  const std::string partial_tmp = opt.tmp_dir.empty() ? partial_path(store_path, "import-tmp") : "";
-  std::string tmp = opt.tmp_dir.empty() ? partial_tmp : opt.tmp_dir;
-  static std::atomic<uint64_t> import_counter{0};
-  tmp += "/meshpipe-import-" + std::to_string(::getpid()) + "-" + std::to_string(import_counter++);
-  const int hw = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-
-  ImportReport rep;
-  auto report = [&](double f) {
-    if (opt.progress && !opt.progress(std::min(1.0, f))) throw Cancelled();
-  };
-  bool created_store = false;
-  auto lap_start = std::chrono::steady_clock::now();
-  auto lap = [&](const char* name) {
-    release_free_memory();  // what this pass freed is not there for the next one otherwise
-    const auto now = std::chrono::steady_clock::now();
-    rep.pass_seconds.emplace_back(name, std::chrono::duration<double>(now - lap_start).count());
-    lap_start = now;
-  };
-  try {
-    fs::create_directories(tmp);
-    // ---------------------------------------------------------------- pass 1: spool
-    SpoolSink spool(tmp);
-    {
-      ReadOptions ro = opt.read;
-      ro.progress = [&](double f) {
-        report(0.3 * f);
-        return true;
-      };
-      rep.read = read_stream(input, spool, ro);
-    }
-    const StreamHeader& header = spool.header;
-    const uint64_t nv = spool.n_vertices, nf = spool.n_faces;
-    rep.input_vertices = nv;
-    rep.input_faces = nf;
-    const size_t rec = spool.record_doubles * sizeof(double);
-    const size_t fcomp = spool.fcomp, ccomp = spool.ccomp, ib = spool.index_bytes;
-    const std::string vpath = tmp + "/vertices.bin", fpath = tmp + "/faces.bin";
-    uint64_t temp_bytes = spool.vfile.bytes() + spool.ffile.bytes();
-    // Face records are read in batches of this many bytes; routing has `tokens` in flight.
-    const int route_threads = hw;
-    const int tokens = 2 * route_threads;
-    const size_t batch_bytes =
-        static_cast<size_t>(std::clamp<uint64_t>(budget / 16 / tokens, 256 << 10, 16 << 20));
-
-    lap("spool");
-    // ---------------------------------------------------------------- pass 2: sample, kd-tree
-    KdTree tree;
-    {
-      const uint64_t expected_leaves = std::max<uint64_t>(1, (nf + chunk_faces - 1) / chunk_faces);
-      uint64_t want = std::min<uint64_t>(nf, std::max<uint64_t>(4096, 256 * expected_leaves));
-      // The sample grows with the input: it may take B/32 (which caps it only beyond about
-      // a billion faces at a 1 GiB budget).
-      want = std::min<uint64_t>(want, std::max<uint64_t>(4096, budget / 32 / 12));
-      const uint64_t step = std::max<uint64_t>(1, want ? nf / want : 1);
-      std::vector<Eigen::Vector3f> sample;
-      sample.reserve(nf / step + 1);
-      PagedFile pos(vpath, kPage, std::max<uint64_t>(kPage, budget / 4), false);
-      FaceReader fr(fpath, ib, fcomp, ccomp, nf);
-      FaceBatchBuf b;
-      while (fr.next(b, batch_bytes)) {
-        for (uint64_t i = (b.first + step - 1) / step * step; i < b.first + b.count(); i += step)
-          sample.push_back(centroid(pos, rec, b, i - b.first));
-        report(0.3 + 0.05 * double(b.first + b.count()) / double(nf));
-      }
-      if (sample.empty()) sample.push_back(Eigen::Vector3f::Zero());
-      tree.build(sample, double(nf) / double(sample.size()), double(chunk_faces));
-    }
-    const uint32_t L = tree.leaves;
-
-    lap("sample");
-    // ---------------------------------------------------------------- pass 3: route
-    // A pipeline: read a batch of face records (serial), find each face's leaf (parallel, each
-    // task with its own vertex page cache), then mark the vertices' leaves and append the
-    // faces to their buckets in file order (serial), which keeps the buckets independent of
-    // scheduling.
-    const std::string lpath = tmp + "/vertex_leaf.bin";
-    // Blocks of B/8 in all; small ones only for many leaves (billions of faces).
-    const size_t block = std::clamp<size_t>(budget / 8 / L, 1024, 1 << 20);
-    Buckets buckets(tmp + "/buckets.bin", L, block);
-    {
-      tbb::task_arena route_arena(route_threads);
-      Pool<PagedFile> pos_caches([&] {
-        return std::make_unique<PagedFile>(
-            vpath, kPage, std::max<uint64_t>(kPage, budget / 4 / route_threads), false);
-      });
-      PagedFile leafs(lpath, kPage, std::max<uint64_t>(kPage, budget / 8), true);
-      FaceReader fr(fpath, ib, fcomp, ccomp, nf);
-      // Batch slots, used round robin: the last stage is serial in order, so when batch
-      // k + tokens enters, batch k has left the pipeline.
-      std::vector<FaceBatchBuf> slots(tokens);
-      uint64_t next_slot = 0;
-      auto read_batch = [&](tbb::flow_control& fc) -> FaceBatchBuf* {
-        FaceBatchBuf* b = &slots[next_slot++ % slots.size()];
-        if (!fr.next(*b, batch_bytes)) {
-          fc.stop();
-          return nullptr;
-        }
-        return b;
-      };
-      auto find_leaves = [&](FaceBatchBuf* b) {
-        auto pos = pos_caches.take();
-        std::vector<uint64_t> tmp_idx;
-        b->leaf.resize(b->count());
-        for (size_t i = 0; i < b->count(); ++i)
-          b->leaf[i] =
-              is_dropped(*b, i, tmp_idx) ? kDropped : tree.leaf(centroid(*pos, rec, *b, i));
-        return b;
-      };
-      auto append_faces = [&](FaceBatchBuf* b) {
-        for (size_t i = 0; i < b->count(); ++i) {
-          const uint32_t leaf = b->leaf[i];
-          // A dropped face marks no vertex as used by its leaf.
-          if (leaf == kDropped) {
-            ++rep.degenerate_faces;
-            continue;
-          }
-          const uint32_t n = b->arity(i);
-          for (uint32_t k = 0; k < n; ++k) {
-            const uint64_t v = b->index(i, k);
-            uint32_t e;
-            leafs.read(v * 4, 4, &e);
-            if (e == 0) {
-              e = leaf + 1;
-              leafs.write(v * 4, 4, &e);
-            } else if ((e & ~kMultiBit) != leaf + 1 && !(e & kMultiBit)) {
-              e |= kMultiBit;
-              leafs.write(v * 4, 4, &e);
-            }
-          }
-          buckets.append(leaf, b->record(i), b->record_bytes(i), true);
-        }
-        report(0.35 + 0.2 * double(b->first + b->count()) / double(std::max<uint64_t>(1, nf)));
-      };
-      using tbb::filter_mode;
-      route_arena.execute([&] {
-        tbb::parallel_pipeline(
-            tokens,
-            tbb::make_filter<void, FaceBatchBuf*>(filter_mode::serial_in_order, read_batch) &
-                tbb::make_filter<FaceBatchBuf*, FaceBatchBuf*>(filter_mode::parallel, find_leaves) &
-                tbb::make_filter<FaceBatchBuf*, void>(filter_mode::serial_in_order, append_faces));
-      });
-      release(slots);
-      pos_caches.clear();
-      // Unreferenced vertices go to the leaf that contains them.
-      ReadFd vr(vpath);
-      std::vector<char> vbuf;
-      const uint64_t per_read = std::max<uint64_t>(1, batch_bytes / rec);
-      for (uint64_t v0 = 0; v0 < nv; v0 += per_read) {
-        const uint64_t n = std::min(per_read, nv - v0);
-        vbuf.resize(n * rec);
-        vr.read(v0 * rec, n * rec, vbuf.data());
-        for (uint64_t k = 0; k < n; ++k) {
-          const uint64_t v = v0 + k;
-          uint32_t e;
-          leafs.read(v * 4, 4, &e);
-          if (e != 0) continue;
-          double p[3];
-          std::memcpy(p, vbuf.data() + k * rec, sizeof p);
-          const uint32_t leaf = tree.leaf(Eigen::Vector3f(float(p[0]), float(p[1]), float(p[2])));
-          char r[12];
-          const uint32_t zero = 0;
-          std::memcpy(r, &zero, 4);
-          std::memcpy(r + 4, &v, 8);
-          buckets.append(leaf, r, sizeof r, false);
-        }
-      }
-      leafs.flush();
-    }
-    // The paged file only holds pages that were written: give it one word per vertex.
-    fs::resize_file(lpath, nv * 4);
-    buckets.finish();
-    temp_bytes += buckets.bytes() + nv * 4;
-    fs::remove(fpath);  // routed: the face spool is no longer needed
-
-    lap("route");
-    // ---------------------------------------------------------------- pass 4: build chunks
-    Store store = Store::create(partial_store);
-    created_store = true;
-    const ReadFd vfile(vpath), lfile(lpath), bfile(buckets.path());
-
-    // Builds leaf `c` from its bucket into a chunk; fills its summary and its seam records.
-    auto build_leaf = [&](uint32_t c, LeafScratch& s, LeafSummary& summary, SeamRecords& seam) {
-      buckets.read(c, bfile, s.data);
-      s.offsets.assign(1, 0);
-      s.gidx.clear(), s.isolated.clear(), s.fattr.clear(), s.cattr.clear();
-      size_t at = 0;
-      while (at < s.data.size()) {
-        uint32_t arity;
-        std::memcpy(&arity, s.data.data() + at, 4);
-        at += 4;
-        if (arity == 0) {
-          uint64_t v;
-          std::memcpy(&v, s.data.data() + at, 8);
-          at += 8;
-          s.isolated.push_back(v);
-          continue;
-        }
-        const size_t base = s.gidx.size();
-        s.gidx.resize(base + arity);
-        if (ib == 8) {
-          std::memcpy(s.gidx.data() + base, s.data.data() + at, arity * 8);
-        } else {
-          for (uint32_t k = 0; k < arity; ++k) {
-            uint32_t v;
-            std::memcpy(&v, s.data.data() + at + 4 * k, 4);
-            s.gidx[base + k] = v;
-          }
-        }
-        at += arity * ib;
-        s.offsets.push_back(s.gidx.size());
-        const size_t fb = s.fattr.size(), cb = s.cattr.size();
-        s.fattr.resize(fb + fcomp);
-        if (fcomp) std::memcpy(s.fattr.data() + fb, s.data.data() + at, fcomp * 8);
-        at += fcomp * 8;
-        s.cattr.resize(cb + ccomp * arity);
-        if (ccomp) std::memcpy(s.cattr.data() + cb, s.data.data() + at, ccomp * arity * 8);
-        at += ccomp * arity * 8;
-      }
-      // Distinct vertex ids in ascending order, and each corner's local index. Ids of a chunk
-      // are usually close together: then a dense table over their range replaces sorting.
-      std::vector<uint64_t>& ids = s.ids;
-      ids.clear();
-      s.lidx.resize(s.gidx.size());
-      uint64_t lo = ~uint64_t(0), hi = 0;
-      for (uint64_t g : s.gidx) lo = std::min(lo, g), hi = std::max(hi, g);
-      for (uint64_t g : s.isolated) lo = std::min(lo, g), hi = std::max(hi, g);
-      const size_t n_refs = s.gidx.size() + s.isolated.size();
-      if (n_refs > 0 && hi - lo < 16 * uint64_t(n_refs) + 1024) {
-        s.dense.assign(hi - lo + 1, 0);
-        for (uint64_t g : s.gidx) s.dense[g - lo] = 1;
-        for (uint64_t g : s.isolated) s.dense[g - lo] = 1;
-        for (uint64_t k = 0; k < s.dense.size(); ++k)
-          if (s.dense[k]) {
-            s.dense[k] = static_cast<uint32_t>(ids.size());
-            ids.push_back(lo + k);
-          }
-        for (size_t i = 0; i < s.gidx.size(); ++i) s.lidx[i] = s.dense[s.gidx[i] - lo];
-      } else {
-        ids.assign(s.gidx.begin(), s.gidx.end());
-        ids.insert(ids.end(), s.isolated.begin(), s.isolated.end());
-        std::sort(ids.begin(), ids.end());
-        ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
-        for (size_t i = 0; i < s.gidx.size(); ++i)
-          s.lidx[i] = std::lower_bound(ids.begin(), ids.end(), s.gidx[i]) - ids.begin();
-      }
-      s.vrec.resize(ids.size() * rec);
-      gather_records(vfile, ids, rec, s.vrec.data(), s.page);
-      s.lflag.resize(ids.size());
-      gather_records(lfile, ids, 4, reinterpret_cast<char*>(s.lflag.data()), s.page);
-
-      auto chunk = std::make_unique<Chunk>(c);
-      MeshBuilder mb(chunk->mesh);
-      StreamHeader h = header;
-      h.vertex_count = ids.size();
-      h.face_count = s.offsets.size() - 1;
-      mb.begin(h);
-      {
-        VertexBatch vb;
-        vb.count = ids.size();
-        s.pos.resize(3 * ids.size());
-        s.vattr.resize(header.metadata.vertex_attributes.size());
-        const double* r = reinterpret_cast<const double*>(s.vrec.data());
-        for (size_t i = 0; i < ids.size(); ++i)
-          std::memcpy(&s.pos[3 * i], r + i * spool.record_doubles, 24);
-        size_t k = 3;
-        for (size_t a = 0; a < s.vattr.size(); ++a) {
-          const int cc = header.metadata.vertex_attributes[a].components;
-          s.vattr[a].resize(cc * ids.size());
-          for (size_t i = 0; i < ids.size(); ++i)
-            std::memcpy(&s.vattr[a][cc * i], r + i * spool.record_doubles + k, cc * 8);
-          k += cc;
-          vb.attributes.push_back(s.vattr[a].data());
-        }
-        vb.positions = s.pos.data();
-        mb.vertices(vb);
-      }
-      {
-        FaceBatch fb;
-        fb.count = s.offsets.size() - 1;
-        fb.offsets = s.offsets.data();
-        fb.indices = s.lidx.data();
-        size_t k = 0;
-        s.fattr_split.resize(header.metadata.face_attributes.size());
-        for (size_t a = 0; a < s.fattr_split.size(); ++a) {
-          const int cc = header.metadata.face_attributes[a].components;
-          s.fattr_split[a].resize(cc * fb.count);
-          for (size_t f = 0; f < fb.count; ++f)
-            std::memcpy(&s.fattr_split[a][cc * f], &s.fattr[f * fcomp + k], cc * 8);
-          k += cc;
-          fb.attributes.push_back(s.fattr_split[a].data());
-        }
-        k = 0;
-        s.cattr_split.resize(header.metadata.corner_attributes.size());
-        const uint64_t corners = s.offsets.back();
-        for (size_t a = 0; a < s.cattr_split.size(); ++a) {
-          const int cc = header.metadata.corner_attributes[a].components;
-          s.cattr_split[a].resize(cc * corners);
-          for (size_t f = 0; f < fb.count; ++f) {
-            const uint64_t o = s.offsets[f], n = s.offsets[f + 1] - o;
-            // cattr holds, per face, ccomp values per corner grouped by attribute.
-            const double* src = &s.cattr[o * ccomp];
-            for (uint64_t i = 0; i < n; ++i)
-              std::memcpy(&s.cattr_split[a][cc * (o + i)], src + k * n + cc * i, cc * 8);
-          }
-          k += cc;
-          fb.corner_attributes.push_back(s.cattr_split[a].data());
-        }
-        mb.faces(fb);
-      }
-      {
-        std::vector<uint8_t> keep(ids.size());
-        for (size_t i = 0; i < ids.size(); ++i) keep[i] = (s.lflag[i] & kMultiBit) ? 1 : 0;
-        mb.set_keep_fans(std::move(keep));
-      }
-      mb.end(ReadStats{});
-      HalfedgeMesh& m = chunk->mesh;
-      chunk->global_ids.resize(m.vertices_size());
-      for (uint32_t i = 0; i < m.vertices_size(); ++i)
-        chunk->global_ids[i] = i < ids.size() ? ids[i] : local_global_id(c, i);
-      summary.build = mb.report();
-      summary.edges = m.n_edges();
-      for (Edge e : m.edges()) summary.boundary_edges += m.is_boundary(e);
-      seam = collect_seam_records(
-          *chunk, [&](uint32_t v) { return v < ids.size() && (s.lflag[v] & kMultiBit); });
-      summary.memory_bytes = chunk->memory_bytes();
-      return chunk;
-    };
-
-    // Leaves built at once: as many as fit half the budget (at least one), each charged
-    // kBuildBytesPerFace for the faces of the largest leaf.
-    uint64_t max_leaf_faces = 1;
-    for (uint32_t c = 0; c < L; ++c) max_leaf_faces = std::max(max_leaf_faces, buckets.faces(c));
-    const uint64_t leaf_bytes = max_leaf_faces * kBuildBytesPerFace;
-    const int conc = static_cast<int>(std::clamp<uint64_t>(budget / 2 / leaf_bytes, 1, hw));
-    // Chunks built now are kept for the write pass while they fit a quarter of the budget, and
-    // what the leaves being built leave of three quarters (the last quarter: buffers, and the
-    // least room a match range gets); the others are spilled (encoded) to disk rather than
-    // built again. Keeping more saves little: spilling costs an encoding and a decoding, a
-    // fraction of a chunk's build.
-    const uint64_t kept_room = budget - budget / 4, building = uint64_t(conc) * leaf_bytes;
-    const uint64_t kept_limit =
-        std::min(budget / 4, kept_room > building ? kept_room - building : 0);
-    // RSS above which freed memory is handed back after a leaf: the charged working set stays
-    // below it, so RSS above it is freed memory that glibc keeps. Not lower: handing memory
-    // back costs page faults when the next leaf allocates it again. (What the process held
-    // before the import, its code and libraries included, is not the budget's.)
-    const uint64_t trim_above = rss_at_start + budget - budget / 16;
-    tbb::task_arena arena(conc);
-    std::vector<LeafSummary> summaries(L);
-    std::vector<std::unique_ptr<Chunk>> kept(L);
-    std::atomic<uint64_t> kept_bytes{0}, done{0};
-    SeqWriter spill(tmp + "/spill.bin");
-    SeqWriter records(tmp + "/seam_records.bin");
-    std::mutex spill_mutex, records_mutex;
-    std::vector<std::pair<uint64_t, uint64_t>> spill_at(L, {0, 0}), records_at(L, {0, 0});
-    // Match cost of the seam records per bin of global ids, to cut the match ranges.
-    const uint64_t bin_width = std::max<uint64_t>(1, (nv + kMatchBins - 1) / kMatchBins);
-    std::vector<uint64_t> match_cost(kMatchBins, 0);
-    std::mutex progress_mutex;
-    std::atomic<bool> cancel{false};
-    auto tick = [&](double base, double span) {
-      const uint64_t d = ++done;
-      std::lock_guard<std::mutex> lock(progress_mutex);
-      if (opt.progress && !opt.progress(base + span * double(d) / double(L))) cancel = true;
-    };
-    Pool<LeafScratch> scratch([] { return std::make_unique<LeafScratch>(); });
-    arena.execute([&] {
-      tbb::parallel_for(uint32_t(0), L, [&](uint32_t c) {
-        if (cancel) return;
-        auto s = scratch.take();
-        SeamRecords seam;
-        auto chunk = build_leaf(c, *s, summaries[c], seam);
-        put_seam_records(seam, s->blob);
-        {
-          std::lock_guard<std::mutex> lock(records_mutex);
-          records_at[c] = {records.bytes(), s->blob.size()};
-          records.write(s->blob.data(), s->blob.size());
-          auto bin = [&](uint64_t g) { return std::min<uint64_t>(g / bin_width, kMatchBins - 1); };
-          for (auto& v : seam.vertices) match_cost[bin(v.second)] += kVertexMatchBytes;
-          for (auto& b : seam.borders) match_cost[bin(b.a)] += kBorderMatchBytes;
-        }
-        release(seam.vertices);
-        release(seam.borders);
-        const uint64_t b = summaries[c].memory_bytes;
-        if (kept_bytes.fetch_add(b) + b <= kept_limit) {
-          kept[c] = std::move(chunk);
-        } else {
-          kept_bytes.fetch_sub(b);
-          // Spill the built chunk (encoded, compressed) instead of building it again.
-          std::vector<uint8_t> bytes = encode_chunk(*chunk);
-          chunk.reset();
-          std::lock_guard<std::mutex> lock(spill_mutex);
-          spill_at[c] = {spill.bytes(), bytes.size()};
-          spill.write(bytes.data(), bytes.size());
-        }
-        if (current_rss_bytes() > trim_above) release_free_memory();
-        tick(0.55, 0.2);
-      });
-    });
-    if (cancel) throw Cancelled();
-    scratch.clear();
-    spill.close();
-    records.close();
-    temp_bytes += spill.bytes() + records.bytes();
-
-    lap("build");
-    // ---- match seams, one range of global ids at a time: vertex copies and border twins
-    // A range holds the records whose global id (a border: its lower endpoint) falls in it:
-    // every copy of a seam vertex and every record of a border is in the same range, so each
-    // range is matched alone. Ranges are cut from the histogram so that each one's match
-    // fits what the kept chunks leave of the budget (less an eighth for buffers).
-    const uint64_t match_avail = budget - budget / 8;
-    const uint64_t match_room =
-        std::max<uint64_t>(budget / 8, kept_bytes < match_avail ? match_avail - kept_bytes : 0);
-    std::vector<std::pair<uint64_t, uint64_t>> ranges;  // [lo, hi) of global ids
-    {
-      uint64_t lo = 0, cost = 0;
-      for (uint32_t k = 0; k < kMatchBins; ++k) {
-        if (cost > 0 && cost + match_cost[k] > match_room) {
-          ranges.emplace_back(lo, k * bin_width);
-          lo = k * bin_width;
-          cost = 0;
-        }
-        cost += match_cost[k];
-      }
-      ranges.emplace_back(lo, ~uint64_t(0));
-    }
-    rep.match_ranges = ranges.size();
-    SeamMatchStats match_stats;
-    SeqWriter tables(tmp + "/seam_tables.bin");
-    std::vector<std::vector<std::pair<uint64_t, uint64_t>>> tables_at(L);
-    {
-      const ReadFd rfile(records.path());
-      std::vector<char> blob;
-      for (auto [lo, hi] : ranges) {
-        std::vector<SeamRecords> part(L);
-        for (uint32_t c = 0; c < L; ++c) {
-          blob.resize(records_at[c].second);
-          rfile.read(records_at[c].first, blob.size(), blob.data());
-          get_seam_records(blob, rfile.path(), records_at[c].first, c, lo, hi, part[c]);
-        }
-        SeamMatchStats st;
-        std::vector<SeamTable> seams = match_seams(part, &st);
-        release(part);
-        match_stats.seam_vertices += st.seam_vertices;
-        match_stats.matched_borders += st.matched_borders;
-        match_stats.unmatched_borders += st.unmatched_borders;
-        for (uint32_t c = 0; c < L; ++c) {
-          if (seams[c].n_seam_vertices() == 0 && seams[c].n_border_halfedges() == 0) continue;
-          put_seam_table(seams[c], blob);
-          tables_at[c].emplace_back(tables.bytes(), blob.size());
-          tables.write(blob.data(), blob.size());
-          release(seams[c].vertex_local);  // as we go: these add up over thousands of chunks
-          release(seams[c].vertex_global);
-          release(seams[c].vertex_owner);
-          release(seams[c].copy_offsets);
-          release(seams[c].copy_chunks);
-          release(seams[c].border_halfedge);
-          release(seams[c].twin_chunk);
-          release(seams[c].twin_halfedge);
-        }
-        release_free_memory();
-      }
-    }
-    tables.close();
-    temp_bytes += tables.bytes();
-    rep.unmatched_borders = match_stats.unmatched_borders;
-    const uint64_t distinct_seam = match_stats.seam_vertices;
-    const uint64_t matched = match_stats.matched_borders;
-
-    lap("match");
-    // ---- 4b: attach seam tables and write the chunks
-    const ReadFd sfile(spill.path()), tfile(tables.path());
-    Manifest& man = store.staged();
-    man.chunks.resize(L);
-    for (uint32_t c = 0; c < L; ++c) man.chunks[c].id = c;
-    done = 0;
-    std::atomic<uint64_t> sum_edges{0}, sum_boundary{0}, owned_v{0}, faces{0};
-    std::mutex minmax;
-    rep.min_chunk_faces = ~uint64_t(0);
-    arena.execute([&] {
-      tbb::parallel_for(uint32_t(0), L, [&](uint32_t c) {
-        if (cancel) return;
-        std::unique_ptr<Chunk> chunk;
-        if (kept[c]) {
-          chunk = std::move(kept[c]);
-        } else {
-          std::vector<uint8_t> bytes(spill_at[c].second);
-          sfile.read(spill_at[c].first, bytes.size(), bytes.data());
-          chunk = std::make_unique<Chunk>(decode_chunk(std::move(bytes), sfile.path(), c));
-        }
-        {
-          std::vector<SeamTable> parts;
-          std::vector<char> blob;
-          for (auto [at, n] : tables_at[c]) {
-            blob.resize(n);
-            tfile.read(at, n, blob.data());
-            parts.push_back(get_seam_table(blob, tfile.path(), at, c));
-          }
-          chunk->seams = merge_seam_tables(parts);
-        }
-        ChunkInfo info = store.write_chunk(*chunk);
-        uint64_t own = 0;
-        for (Vertex v : chunk->mesh.vertices()) own += chunk->owns(v);
-        owned_v += own;
-        faces += chunk->mesh.n_faces();
-        sum_edges += summaries[c].edges;
-        sum_boundary += summaries[c].boundary_edges;
-        {
-          std::lock_guard<std::mutex> lock(minmax);
-          rep.min_chunk_faces = std::min<uint64_t>(rep.min_chunk_faces, chunk->mesh.n_faces());
-          rep.max_chunk_faces = std::max<uint64_t>(rep.max_chunk_faces, chunk->mesh.n_faces());
-          rep.bytes_on_disk += info.file_bytes;
-          rep.raw_bytes += info.raw_bytes;
-        }
-        tick(0.75, 0.24);
-      });
-    });
-    if (cancel) throw Cancelled();
-
-    for (auto& s : summaries) {
-      rep.degenerate_faces += s.build.degenerate_faces;  // none left after routing
-      rep.nonmanifold_edges += s.build.nonmanifold_edges;
-      rep.split_vertices += s.build.split_vertices;
-    }
-    rep.chunks = L;
-    rep.vertices = owned_v;
-    rep.faces = faces;
-    rep.seam_vertices = distinct_seam;
-    rep.border_edges = matched;
-    rep.edges = sum_edges - matched;
-    rep.boundary_edges = sum_boundary - 2 * matched;
-    if (L == 0) rep.min_chunk_faces = 0;
-
-    man.precision = header.precision;
-    man.bbox = spool.bbox;
-    man.vertices = rep.vertices;
-    man.faces = rep.faces;
-    man.edges = rep.edges;
-    man.boundary_edges = rep.boundary_edges;
-    man.seam_vertices = rep.seam_vertices;
-    man.source = header.metadata;
-    man.partition = tree.nodes;
-    man.import_report = {{"input_vertices", nv},
-                         {"input_faces", nf},
-                         {"degenerate_faces", rep.degenerate_faces},
-                         {"nonmanifold_edges", rep.nonmanifold_edges},
-                         {"split_vertices", rep.split_vertices},
-                         {"unmatched_borders", rep.unmatched_borders},
-                         {"skipped_faces", rep.read.skipped_faces},
-                         {"skipped_vertices", rep.read.skipped_vertices}};
-    if (L > 0) {
-      Chunk first = store.read_chunk(0);
-      auto add = [&](ElementKind k, const std::vector<std::string>& names,
-                     const PropertyContainer& pc) {
-        for (auto& n : names) man.properties.push_back({k, n, pc.find(n)->type()});
-      };
-      const HalfedgeMesh& m = first.mesh;
-      add(ElementKind::Vertex, m.vertex_properties(), m.vertex_property_container());
-      add(ElementKind::Halfedge, m.halfedge_properties(), m.halfedge_property_container());
-      add(ElementKind::Edge, m.edge_properties(), m.edge_property_container());
-      add(ElementKind::Face, m.face_properties(), m.face_property_container());
-    }
-    lap("write");
-    store.commit();
-    publish(partial_store, store_path);
-    created_store = false;  // published: from here on, an error must not remove it
-    rep.temp_bytes = temp_bytes;
-    std::error_code ec;
-    fs::remove_all(tmp, ec);
-    if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
-    if (opt.progress) opt.progress(1.0);
-  } catch (...) {
-    std::error_code ec;
-    fs::remove_all(tmp, ec);
-    if (!partial_tmp.empty()) fs::remove_all(partial_tmp, ec);
-    if (created_store) fs::remove_all(partial_store, ec);
-    throw;
-  }
-  rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  rep.peak_rss_bytes = peak_rss_bytes();
-  return rep;
+  return Import(input, store_path, opt).run();
 }
 
 }  // namespace meshpipe
