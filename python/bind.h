@@ -21,6 +21,7 @@ using MeshClass = py::class_<HalfedgeMesh>;
 
 void bind_exceptions(py::module_& m);
 void bind_vec(py::module_& m);
+void bind_camera(py::module_& m);
 void bind_handles(py::module_& m);
 MeshClass bind_mesh(py::module_& m);
 void bind_scalar_properties(py::module_& m, MeshClass& mesh);

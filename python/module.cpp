@@ -85,6 +85,7 @@ PYBIND11_MODULE(_meshpipe, m) {
   (void)py::dtype::of<double>();
   bind_exceptions(m);
   bind_vec(m);
+  bind_camera(m);
   bind_handles(m);
   MeshClass mesh = bind_mesh(m);
   bind_scalar_properties(m, mesh);
