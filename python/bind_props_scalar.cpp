@@ -13,9 +13,8 @@ py::object get_any(const HalfedgeMesh& m, const std::string& name) {
   auto a = KindProps<H>::container(m).find(name);
   if (!a) return py::none();
   py::object out = py::none();
-  visit_property_type(a->type(), [&](auto v) {
-    out = py::cast(KindProps<H>::template get<decltype(v)>(m, name));
-  });
+  visit_property_type(
+      a->type(), [&](auto v) { out = py::cast(KindProps<H>::template get<decltype(v)>(m, name)); });
   return out;
 }
 

@@ -183,9 +183,8 @@ std::vector<uint8_t> encode_chunk(const Chunk& chunk, uint64_t* raw_bytes) {
       uint8_t comps = 0;
       property_layout(a->type(), &st, &comps);
       const std::string name = property_section_name(k, a->name());
-      visit_property_type(a->type(), [&](auto v) {
-        encode_property<decltype(v)>(w, name, *a, st, comps);
-      });
+      visit_property_type(a->type(),
+                          [&](auto v) { encode_property<decltype(v)>(w, name, *a, st, comps); });
     }
 
   const std::string meta_json = file_metadata_to_json(m.metadata());

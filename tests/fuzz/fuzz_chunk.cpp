@@ -1,9 +1,9 @@
-// libFuzzer harness of the chunk file reader and decoder (ooc/store/chunk_file.h, ooc/store/chunk_codec.h):
-// the input is a whole chunk file. Every byte of a chunk file is under a checksum, so a mutated
-// input mostly stops at the first checksum; the harness decodes the input as it is, then once
-// more with every checksum recomputed (header, sections, directory, footer), which lets the
-// mutations reach the directory checks, the filters, LZ4 and the chunk decoder. A decoded chunk
-// must have its seam tables within the mesh, survive check_topology() and encode and decode
+// libFuzzer harness of the chunk file reader and decoder (ooc/store/chunk_file.h,
+// ooc/store/chunk_codec.h): the input is a whole chunk file. Every byte of a chunk file is under a
+// checksum, so a mutated input mostly stops at the first checksum; the harness decodes the input as
+// it is, then once more with every checksum recomputed (header, sections, directory, footer), which
+// lets the mutations reach the directory checks, the filters, LZ4 and the chunk decoder. A decoded
+// chunk must have its seam tables within the mesh, survive check_topology() and encode and decode
 // back to the same file.
 #include <cstring>
 

@@ -18,11 +18,11 @@
 
 #include "core/error.h"
 #include "core/selection.h"
-#include "ooc/store/chunk_codec.h"
 #include "ooc/import/importer.h"
 #include "ooc/io/obj_io.h"
 #include "ooc/io/ply_io.h"
 #include "ooc/io/stl_io.h"
+#include "ooc/store/chunk_codec.h"
 
 using namespace meshpipe;
 namespace fs = std::filesystem;
