@@ -162,25 +162,26 @@ void MemoryBudget::notify(std::unique_lock<std::mutex>& lk) {
 }
 
 MemoryBudget::Lease MemoryBudget::lease(const std::string& name, uint64_t bytes) {
-  {
-    std::lock_guard<std::mutex> lk(mutex_);
-    const uint64_t share = static_cast<uint64_t>(double(total_locked()) * kWorkShare);
-    if (work_ + bytes > share)
-      throw BudgetError(name + ": " + std::to_string(bytes >> 20) +
-                        " MiB of working memory do not fit the memory budget of " +
-                        std::to_string(total_locked() >> 20) + " MiB (" +
-                        std::to_string((share > work_ ? share - work_ : 0) >> 20) +
-                        " MiB left for working memory); give it more memory");
-  }
-  return lease_up_to(name, bytes, bytes);
+  return grant(name, bytes, bytes, true);
 }
 
 MemoryBudget::Lease MemoryBudget::lease_up_to(const std::string& name, uint64_t want,
                                               uint64_t at_least) {
+  return grant(name, want, at_least, false);
+}
+
+MemoryBudget::Lease MemoryBudget::grant(const std::string& name, uint64_t want, uint64_t at_least,
+                                        bool exact) {
   Lease l;
-  std::unique_lock<std::mutex> lk(mutex_);
+  std::unique_lock<std::mutex> lk(mutex_);  // (the check and the grant under one lock)
   const uint64_t share = static_cast<uint64_t>(double(total_locked()) * kWorkShare);
   const uint64_t avail = share > work_ ? share - work_ : 0;
+  if (exact && want > avail)
+    throw BudgetError(name + ": " + std::to_string(want >> 20) +
+                      " MiB of working memory do not fit the memory budget of " +
+                      std::to_string(total_locked() >> 20) + " MiB (" +
+                      std::to_string(avail >> 20) +
+                      " MiB left for working memory); give it more memory");
   l.bytes_ = std::max(at_least, std::min(want, avail));
   l.name_ = name;
   l.budget_ = this;

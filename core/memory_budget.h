@@ -111,6 +111,7 @@ class MemoryBudget {
   uint64_t peak_work() const;
 
  private:
+  Lease grant(const std::string& name, uint64_t want, uint64_t at_least, bool exact);
   void give_back(const std::string& name, uint64_t bytes) noexcept;
   void drop_cap(uint64_t id) noexcept;
   /// Calls the elastic callback if its share changed; `lk` is released first.

@@ -32,7 +32,6 @@ void run_parallel(MemoryBudget* budget, const std::string& name, uint32_t n,
                   const std::function<void(uint32_t)>& body, const ParallelOptions& o) {
   if (n == 0) return;
   int threads = budget ? threads_for(*budget, o.task_bytes, n) : std::min<int>(max_threads(), n);
-  if (o.max_threads > 0) threads = std::min(threads, o.max_threads);
   MemoryBudget::Lease lease;
   if (budget && o.task_bytes > 0)
     lease = budget->lease_up_to(name, uint64_t(threads) * o.task_bytes, o.task_bytes);

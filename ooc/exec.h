@@ -28,8 +28,6 @@ struct ParallelOptions {
   /// Working memory one task holds while it runs, besides what others count (the chunk it
   /// pins is the cache's); 0 = none.
   uint64_t task_bytes = 0;
-  /// At most this many threads; 0 = no further limit.
-  int max_threads = 0;
   /// Called once the run's lease is taken (the cache has shrunk for it): at most this many
   /// threads, e.g. what the cache's pins allow now; 0 or unset = no further limit.
   std::function<int()> thread_cap;
@@ -38,7 +36,7 @@ struct ParallelOptions {
 };
 
 /// Runs `body(i)` for every i in [0, n) in parallel, on threads_for(budget, task_bytes, n)
-/// threads (within options.max_threads), holding a lease named `name` of threads × task_bytes
+/// threads (within options.thread_cap), holding a lease named `name` of threads × task_bytes
 /// of `budget` for the run.
 /// @param budget  the budget the run's working sets come from; nullptr = no accounting
 ///                (threads: max_threads())

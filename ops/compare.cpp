@@ -92,8 +92,8 @@ double bbox_dist(const BBox& b, const Vec3& p) {
 /// The BVHs of the target's chunks, built on demand and kept under a byte budget (LRU).
 class Target {
  public:
-  Target(const ChunkedMesh& m, RTCDevice dev, const Vec3& origin, uint64_t budget)
-      : m_(m), dev_(dev), origin_(origin), budget_(budget) {
+  Target(const ChunkedMesh& m, RTCDevice dev, const Vec3& origin)
+      : m_(m), dev_(dev), origin_(origin) {
     const uint32_t L = static_cast<uint32_t>(m.n_chunks());
     bounds_.resize(L);
     m.for_each_chunk([&](const Chunk& ch) {
@@ -268,7 +268,7 @@ class Target {
   const ChunkedMesh& m_;
   RTCDevice dev_;
   Vec3 origin_;
-  uint64_t budget_;
+  uint64_t budget_ = 0;  // (set_budget, per direction)
   std::vector<BBox> bounds_;
   std::mutex mu_;
   std::map<uint32_t, std::shared_ptr<const ChunkBvh>> cache_;
@@ -650,7 +650,7 @@ CompareResult compare_meshes(const ChunkedMesh& a, const ChunkedMesh& b,
   } guard{dev};
   // origin: centre of both meshes' bounds (computed by the targets)
   CompareResult r;
-  Target ta(a, dev, Vec3::Zero(), 0), tb(b, dev, Vec3::Zero(), 0);
+  Target ta(a, dev, Vec3::Zero()), tb(b, dev, Vec3::Zero());
   BBox all;
   for (auto& x : ta.bounds()) all.add(x);
   for (auto& x : tb.bounds()) all.add(x);
